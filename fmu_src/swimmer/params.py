@@ -1,0 +1,89 @@
+"""Validation of the model's inputs, with messages that name the parameter and its allowed range.
+
+Every public entry point of the package calls these before doing any work.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+MAX_LINKS = 12  #: largest chain the package accepts (dense solves grow as (3 N Q)^3)
+
+
+def check_finite(name: str, value: float) -> float:
+    """Return ``value`` as a float, or raise ``ValueError`` if it is not a finite real number."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite real number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+    return x
+
+
+def check_b(b: float) -> float:
+    """Aspect ratio ``b = b/a``: finite and ``> 0``."""
+    b = check_finite("b", b)
+    if b <= 0.0:
+        raise ValueError(f"b (aspect ratio b/a) must be > 0, got {b!r}")
+    return b
+
+
+def check_l(l: float) -> float:
+    """Centre-to-hinge distance ``l``: finite and ``> a = 1`` (links must not overlap when straight)."""
+    l = check_finite("l", l)
+    if l <= 1.0:
+        raise ValueError(f"l (centre-to-hinge distance, in units of a) must be > 1, got {l!r}")
+    return l
+
+
+def check_n_links(n_links: int) -> int:
+    """Number of links ``N``: an integer in ``[1, MAX_LINKS]``."""
+    if isinstance(n_links, bool) or not isinstance(n_links, (int, np.integer)) or not 1 <= n_links <= MAX_LINKS:
+        raise ValueError(f"number of links must be an integer in [1, {MAX_LINKS}], got {n_links!r}")
+    return int(n_links)
+
+
+def check_chain(b: float, l: float, n_links: int) -> tuple[float, float, int]:
+    """Validate ``b``, ``l`` and ``N`` together; return them converted."""
+    return check_b(b), check_l(l), check_n_links(n_links)
+
+
+def check_vector(name: str, values, length: int | None = None) -> np.ndarray:
+    """Return ``values`` as a 1-D float array of finite numbers (of the given length, if any)."""
+    arr = np.atleast_1d(np.asarray(values, dtype=float)) if np.size(values) else np.zeros(0)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D sequence of numbers, got shape {arr.shape}")
+    if length is not None and arr.size != length:
+        raise ValueError(f"{name} must have {length} entries (one per hinge), got {arr.size}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        raise ValueError(f"{name} must be finite, got {name}[{int(np.argmax(bad))}] = {arr[bad][0]!r}")
+    return arr
+
+
+def check_theta(theta) -> np.ndarray:
+    """Shape angles ``theta`` (rad): a finite 1-D array (empty for one link)."""
+    theta = check_vector("theta", theta)
+    if theta.size > MAX_LINKS - 1:
+        raise ValueError(f"theta has {theta.size} entries; at most {MAX_LINKS - 1} hinges are supported")
+    return theta
+
+
+def check_stiffness(k, n_hinges: int) -> np.ndarray:
+    """Spring stiffnesses ``k_i >= 0``, one per hinge."""
+    k = check_vector("k", k, n_hinges)
+    if (k < 0).any():
+        i = int(np.argmax(k < 0))
+        raise ValueError(f"k{i + 1} (spring stiffness) must be >= 0, got {k[i]!r}")
+    return k
+
+
+def check_positive(name: str, value: float) -> float:
+    """A finite number ``> 0`` (end times, tolerances, output steps)."""
+    x = check_finite(name, value)
+    if x <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {x!r}")
+    return x

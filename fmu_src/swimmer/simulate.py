@@ -1,0 +1,222 @@
+"""Time integration of the swimmer with scipy's DOP853 (8th order, dense output).
+
+``Stepper`` advances one trajectory to any later time (the FMU calls it once per communication
+step, so its results do not depend on the step); ``simulate`` samples a whole run. Both watch
+two events after every accepted step, located on the dense output by Brent's method:
+
+- contact: the smallest signed link clearance reaches zero (``geometry.pair_clearance``);
+- the shape leaves the added-mass surrogate's box (when a surrogate is used).
+
+Either stops the run with a ``SimulationError`` that says when and why and carries what was
+computed up to then.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import DOP853
+from scipy.optimize import brentq
+
+from .inertia_model import ChebyshevInertia
+from .dynamics import Conserved, Swimmer
+from .params import check_positive, check_vector
+
+DEFAULT_RTOL = 1e-10
+ATOL_RATIO = 1e-2  #: absolute tolerance = ATOL_RATIO * rtol (the state's entries are O(0.1 .. 1))
+
+
+class SimulationError(RuntimeError):
+    """A run stopped early. ``time`` is when; ``trajectory`` holds the samples up to then (or ``None``)."""
+
+    def __init__(self, message: str, time: float, trajectory: "Trajectory | None" = None):
+        super().__init__(message)
+        self.time = time
+        self.trajectory = trajectory
+
+
+@dataclass
+class Trajectory:
+    """A sampled run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (samples,)
+        Times.
+    y : ndarray, shape (samples, 2n+6)
+        States ``(u, v, Omega, theta.., dtheta.., x, y, beta)``.
+    conserved : Conserved
+        Energy and momenta at each sample.
+    n : int
+        Number of hinges.
+    nfev : int
+        Right-hand side evaluations used.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    conserved: Conserved
+    n: int
+    nfev: int
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The CSV columns in interface order: ``t, x, y, beta, u, v, Omega, theta.., dtheta.., E, ..``."""
+        n, y, c = self.n, self.y, self.conserved
+        cols = {"t": self.t, "x": y[:, 2 * n + 3], "y": y[:, 2 * n + 4], "beta": y[:, 2 * n + 5],
+                "u": y[:, 0], "v": y[:, 1], "Omega": y[:, 2]}
+        cols.update({f"theta{i + 1}": y[:, 3 + i] for i in range(n)})
+        cols.update({f"dtheta{i + 1}": y[:, 3 + n + i] for i in range(n)})
+        cols.update({name: getattr(c, name) for name in ("E", "T_body", "T_fluid", "V", "px", "py", "h")})
+        return cols
+
+    def write_csv(self, path) -> None:
+        """Write the columns (header row, then one row per sample, 17 significant digits)."""
+        cols = self.columns()
+        with open(path, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(cols)
+            for row in np.column_stack(list(cols.values())):
+                writer.writerow([f"{v:.17g}" for v in row])
+
+    def drift(self, body_length: float) -> dict[str, float]:
+        """Largest deviations from the initial values: energy relative to ``E(0)``, linear momentum
+        relative to ``|p(0)|``, angular momentum relative to ``|p(0)| * body_length``."""
+        c = self.conserved
+        p0 = math.hypot(c.px[0], c.py[0])
+        return {
+            "E": float(np.max(np.abs(c.E - c.E[0])) / abs(c.E[0])),
+            "p": float(np.max(np.hypot(c.px - c.px[0], c.py - c.py[0])) / p0),
+            "h": float(np.max(np.abs(c.h - c.h[0])) / (p0 * body_length)),
+        }
+
+
+class Stepper:
+    """One trajectory of ``swimmer`` from ``y0`` at ``t0``, advanced on demand.
+
+    Parameters
+    ----------
+    swimmer : Swimmer
+    y0 : array_like, shape (2n+6,)
+        Initial state.
+    rtol : float
+        Relative tolerance of DOP853 (absolute tolerance ``ATOL_RATIO * rtol``).
+    t0 : float
+        Initial time.
+    """
+
+    def __init__(self, swimmer: Swimmer, y0, rtol: float = DEFAULT_RTOL, t0: float = 0.0):
+        self.swimmer = swimmer
+        self.rtol = check_positive("rtol", rtol)
+        if not 1e-14 <= self.rtol <= 1e-2:
+            raise ValueError(f"rtol must be in [1e-14, 1e-2], got {rtol!r}")
+        y0 = check_vector("initial state", y0, 2 * swimmer.n + 6)
+        value, pair = swimmer.clearance(y0)
+        if value <= 0.0:
+            raise ValueError(f"initial shape has links {pair[0]} and {pair[1]} touching or overlapping")
+        model = swimmer.model
+        self._half_width = model.half_width if isinstance(model, ChebyshevInertia) else None
+        if self._half_width is not None and self._domain_margin(y0) < 0.0:
+            raise ValueError(
+                f"initial shape {np.round(swimmer.split(y0)[1], 6).tolist()} is outside the added-mass surrogate's "
+                f"range |theta| <= {self._half_width:.6g} rad; widen it or use the direct model"
+            )
+        self.t, self.y = float(t0), y0
+        # one solver for the whole trajectory: stepped on demand, sampled on its dense output
+        self._solver = DOP853(swimmer.rhs, self.t, y0, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
+        self._dense = None  # interpolant of the last accepted step
+
+    def _domain_margin(self, y: np.ndarray) -> float:
+        theta = self.swimmer.split(y)[1]
+        return self._half_width - float(np.max(np.abs(theta), initial=0.0))
+
+    def _clearance(self, y: np.ndarray) -> float:
+        return self.swimmer.clearance(y)[0]
+
+    @property
+    def nfev(self) -> int:
+        """Right-hand side evaluations so far."""
+        return self._solver.nfev
+
+    def advance(self, t_end: float) -> np.ndarray:
+        """Integrate to ``t_end >= t`` and return the state there (shape ``(2n+6,)``).
+
+        Raises
+        ------
+        SimulationError
+            On contact between links, on leaving the surrogate's range, or if the integrator fails.
+        """
+        t_end = float(t_end)
+        if t_end < self.t:
+            raise ValueError(f"cannot advance backwards from t={self.t} to t={t_end}")
+        if t_end == self.t:
+            return self.y
+        solver = self._solver
+        while solver.t < t_end:
+            t_old, y_old = solver.t, solver.y.copy()
+            message = solver.step()
+            if solver.status == "failed":
+                self.t, self.y = t_old, y_old
+                raise SimulationError(f"integrator failed at t={t_old:.10g}: {message}", t_old)
+            dense = solver.dense_output()
+            self._check_events(t_old, y_old, solver.t, solver.y, dense)
+            self._dense = dense
+        self.t, self.y = t_end, self._dense(t_end)
+        return self.y
+
+    def _check_events(self, t_old, y_old, t_new, y_new, dense) -> None:
+        checks = [(self._clearance, "contact")]
+        if self._half_width is not None:
+            checks.append((self._domain_margin, "domain"))
+        for func, kind in checks:
+            if func(y_new) > 0.0:
+                continue
+            t_hit = brentq(lambda t: func(dense(t)), t_old, t_new, xtol=1e-12) if func(y_old) > 0.0 else t_old
+            y_hit = dense(t_hit)
+            self.t, self.y, self._dense = t_hit, y_hit, dense
+            if kind == "contact":
+                _, pair = self.swimmer.clearance(y_hit)
+                theta = self.swimmer.split(y_hit)[1]
+                angles = ", ".join(f"theta{i + 1}={v:.6g}" for i, v in enumerate(theta))
+                raise SimulationError(f"links {pair[0]} and {pair[1]} touch at t={t_hit:.10g} ({angles} rad)", t_hit)
+            theta = self.swimmer.split(y_hit)[1]
+            i = int(np.argmax(np.abs(theta)))
+            raise SimulationError(
+                f"theta{i + 1} reached {theta[i]:.6g} rad at t={t_hit:.10g}, the edge of the added-mass surrogate's "
+                f"range |theta| <= {self._half_width:.6g}; widen it (--theta-range) or use the direct model", t_hit)
+
+
+def output_times(t_end: float, dt_out: float) -> np.ndarray:
+    """``0, dt_out, 2 dt_out, ..`` up to and including ``t_end`` (which is always the last sample)."""
+    t_end = check_positive("t_end", t_end)
+    dt_out = check_positive("dt_out", dt_out)
+    count = int(math.floor(t_end / dt_out + 1e-9))
+    if count > 10_000_000:
+        raise ValueError(f"t_end / dt_out = {t_end / dt_out:.3g} samples is too many (at most 1e7)")
+    times = dt_out * np.arange(count + 1)
+    return times if math.isclose(times[-1], t_end, rel_tol=1e-12) else np.append(times, t_end)
+
+
+def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: float = DEFAULT_RTOL) -> Trajectory:
+    """Integrate from ``y0`` at ``t = 0`` to ``t_end`` and sample every ``dt_out``.
+
+    Raises
+    ------
+    SimulationError
+        If the run stops early; its ``trajectory`` holds the samples up to the stop (the last
+        sample being the stopping point).
+    """
+    times = output_times(t_end, dt_out)
+    stepper = Stepper(swimmer, y0, rtol)
+    states = np.empty((times.size, len(stepper.y)))
+    for i, t in enumerate(times):
+        try:
+            states[i] = stepper.advance(t)
+        except SimulationError as err:
+            t_part = np.append(times[:i], err.time)
+            y_part = np.vstack((states[:i], stepper.y))
+            err.trajectory = Trajectory(t_part, y_part, swimmer.conserved(y_part), swimmer.n, stepper.nfev)
+            raise
+    return Trajectory(times, states, swimmer.conserved(states), swimmer.n, stepper.nfev)

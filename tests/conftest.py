@@ -1,0 +1,21 @@
+"""Shared fixtures and helpers for the test suite."""
+
+import numpy as np
+import pytest
+
+
+def finite_difference(func, x: np.ndarray, h: float = 1e-3) -> np.ndarray:
+    """Sixth-order central differences of ``func`` (array-valued) at ``x``; leading axis = component of ``x``."""
+    x = np.asarray(x, dtype=float)
+    weights = {1: 45.0, 2: -9.0, 3: 1.0}
+    out = []
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = h
+        out.append(sum(w * (func(x + s * e) - func(x - s * e)) for s, w in weights.items()) / (60.0 * h))
+    return np.stack(out)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20121213)
