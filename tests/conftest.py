@@ -1,5 +1,9 @@
 """Shared fixtures and helpers for the test suite."""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see swimmer/__init__.py
+
 import numpy as np
 import pytest
 

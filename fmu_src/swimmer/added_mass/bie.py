@@ -90,14 +90,15 @@ def boundary_nodes(b: float, l: float, theta: np.ndarray, nodes: int):
     return points, hn, gamma
 
 
-@lru_cache(maxsize=32)
-def _interpolation_matrix(nodes: int, fine: int) -> np.ndarray:
-    """Trigonometric interpolation from ``nodes`` to ``fine`` equispaced nodes, shape ``(fine, nodes)``."""
-    d = 2.0 * np.pi * (np.arange(fine)[:, None] / fine - np.arange(nodes)[None, :] / nodes)
-    m = np.arange(1, nodes // 2)
-    matrix = (1.0 + 2.0 * np.cos(d[..., None] * m).sum(-1) + np.cos(nodes // 2 * d)) / nodes
-    matrix.flags.writeable = False
-    return matrix
+def _restrict(kernel: np.ndarray, nodes: int) -> np.ndarray:
+    """``kernel @ E`` with ``E`` the trigonometric interpolation from ``nodes`` to ``kernel.shape[1]`` nodes.
+
+    Integrating a kernel sampled on a fine grid against the interpolant of coarse nodal values
+    is, per row, a truncation of the row's discrete Fourier series to the coarse band (Nyquist
+    mode split evenly); done with real FFTs. Shape ``(rows, fine) -> (rows, nodes)``.
+    """
+    spectrum = np.fft.rfft(kernel, axis=1)[:, : nodes // 2 + 1]
+    return np.fft.irfft(spectrum, n=nodes, axis=1)
 
 
 def added_mass_bie(b: float, l: float, theta: np.ndarray, nodes: int, upsample: int = 4) -> np.ndarray:
@@ -107,7 +108,9 @@ def added_mass_bie(b: float, l: float, theta: np.ndarray, nodes: int, upsample: 
     different links are integrated on ``upsample * nodes`` nodes, the potential being
     interpolated trigonometrically: where links come close (bluff links, strong bending) the
     kernels vary on the scale of the gap while the potential varies on a longer one, so this
-    costs far fewer unknowns for the same accuracy.
+    costs far fewer unknowns for the same accuracy. The single layer is only ever applied to the
+    Neumann data, trigonometric polynomials of degree 2 known exactly on the fine nodes, so it
+    is never assembled.
 
     Inputs are assumed validated (see ``swimmer.added_mass.added_mass``). Returns the raw
     discrete matrix, shape ``(3N, 3N)``; its asymmetry is a measure of the discretisation error.
@@ -120,30 +123,26 @@ def added_mass_bie(b: float, l: float, theta: np.ndarray, nodes: int, upsample: 
     n_links = theta.size + 1
     fine = upsample * nodes
     points, _, gamma = boundary_nodes(b, l, theta, nodes)
-    points_f, hn_f, _ = boundary_nodes(b, l, theta, fine)
+    points_f, hn_f, gamma_f = boundary_nodes(b, l, theta, fine)
     d_self, s_self = _self_operators(b, nodes)
-    interp = _interpolation_matrix(nodes, fine)
     size = n_links * nodes
     D = np.empty((size, size))
-    S = np.empty((size, size))
+    rhs = np.empty((size, 3 * n_links))  # single layer applied to the data of mode (j, alpha)
     for i in range(n_links):
         rows = slice(i * nodes, (i + 1) * nodes)
         x = points[i]
         for j in range(n_links):
             cols = slice(j * nodes, (j + 1) * nodes)
+            modes = slice(3 * j, 3 * j + 3)
             if i == j:
                 D[rows, cols] = d_self
-                S[rows, cols] = s_self
+                rhs[rows, modes] = s_self @ gamma[j]
                 continue
             dx = points_f[j, None, :, 0] - x[:, None, 0]  # y - x, shape (nodes, fine)
             dy = points_f[j, None, :, 1] - x[:, None, 1]
             r2 = dx * dx + dy * dy
-            D[rows, cols] = ((dx * hn_f[j, None, :, 0] + dy * hn_f[j, None, :, 1]) / r2) @ interp / fine
-            S[rows, cols] = (0.5 * np.log(r2)) @ interp / fine
+            D[rows, cols] = _restrict((dx * hn_f[j, None, :, 0] + dy * hn_f[j, None, :, 1]) / r2, nodes) / fine
+            rhs[rows, modes] = (0.5 * np.log(r2)) @ gamma_f[j] / fine
     D[np.diag_indices(size)] += 0.5
-    # Neumann data: mode (j, alpha) is gamma_alpha on link j, zero on the others.
-    G = np.zeros((size, 3 * n_links))
-    for j in range(n_links):
-        G[j * nodes : (j + 1) * nodes, 3 * j : 3 * j + 3] = gamma[j]
-    Phi = np.linalg.solve(D, S @ G)
-    return -RHO * (2.0 * np.pi / nodes) * (G.T @ Phi)
+    Phi = np.linalg.solve(D, rhs).reshape(n_links, nodes, 3 * n_links)
+    return -RHO * (2.0 * np.pi / nodes) * np.einsum("iqa,iqm->iam", gamma, Phi).reshape(3 * n_links, 3 * n_links)
