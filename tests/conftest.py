@@ -20,6 +20,12 @@ def finite_difference(func, x: np.ndarray, h: float = 1e-3) -> np.ndarray:
     return np.stack(out)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def fresh_surrogate_cache(tmp_path_factory):
+    """Build surrogates afresh in every test session (never reuse a user's cache)."""
+    os.environ["SWIMMER_CACHE"] = str(tmp_path_factory.mktemp("surrogates"))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(20121213)

@@ -77,9 +77,9 @@ CHAINS = [
 def test_chain_converges_to_spectral_reference(b, theta, bound):
     ref = reference(b, theta)
     errors = [relative_error(panel_matrix(b, theta, p), ref) for p in PANEL_LADDER]
-    assert all(fine < coarse for coarse, fine in zip(errors, errors[1:])), errors
+    assert all(fine < coarse for coarse, fine in zip(errors, errors[1:], strict=False)), errors
     # each doubling of P halves the error (measured ratios 1.92 to 1.99): first order
-    ratios = [coarse / fine for coarse, fine in zip(errors, errors[1:])]
+    ratios = [coarse / fine for coarse, fine in zip(errors, errors[1:], strict=False)]
     assert all(1.9 <= r <= 2.05 for r in ratios), ratios
     assert errors[-1] <= bound
 

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import finite_difference
 
+from conftest import finite_difference
 from swimmer.geometry import (
     ContactError,
     ContactMonitor,

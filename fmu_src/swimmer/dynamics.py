@@ -7,9 +7,8 @@ Nondimensional: lengths in ``a``, times in ``a / U``, masses in ``rho pi a^2``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg.lapack import dposv as _solve_spd

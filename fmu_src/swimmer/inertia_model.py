@@ -5,24 +5,33 @@ thousands of times, so by default it is interpolated once per ``(b, l, N)``:
 
 - ``ChebyshevInertia``: tensor-product Chebyshev interpolation of every entry of the body and
   fluid parts of ``M(Theta)`` (``mass_matrix.generalised_parts``) on the box
-  ``|theta_i| <= half_width``. The degree doubles until the interpolant of the previous degree
-  matches fresh solves at all the new points to ``tol`` (scaled by ``sqrt(M_ii M_jj)``); the
-  interpolant kept is then far more accurate than ``tol``. The derivative used by the dynamics
-  is the interpolant's own, so the integrated system is exactly Lagrangian and conserves its
-  energy to integrator precision.
+  ``|theta_i| <= half_width``. Each candidate interpolant is checked against fresh spectral
+  solves at fixed pseudo-random shapes (arcsine-distributed per angle, so denser near the box
+  edges where the links come closest); the degree grows (predicted from
+  the observed geometric convergence rate) until the largest scaled error there, ``max |dM_ij| /
+  sqrt(M_ii M_jj)``, is at most ``tol``. The derivatives used by the dynamics are the
+  interpolant's own, so the integrated system is exactly Lagrangian and conserves its energy to
+  integrator precision. Built surrogates are kept on disk (see ``cache_dir``).
 - ``DirectInertia``: a spectral solve per call, fourth-order central differences of ``M_added``
-  for its derivatives (about ``1e-11`` accurate) and the exact derivatives of ``R(Theta)``.
+  for its derivatives (scaled error below ``1e-10``; measured ``8e-11`` for bluff links near
+  contact, ``b = 2, theta = 0.2``) and the exact derivatives of ``R(Theta)``.
   Slow, for checks and for longer chains.
+- ``HybridInertia``: the surrogate inside its box, direct solves outside it, so that a run that
+  bends further than the box (towards contact) goes on instead of stopping. Where it switches,
+  the two differ by at most about ``tol`` (scaled), and so does the energy.
 - ``RigidInertia``: one link, constant.
 
-All expose ``evaluate(theta) -> GeneralisedMass``.
+All expose ``evaluate(theta) -> GeneralisedMass`` and ``evaluate_many(thetas)``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
+import os
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from numpy.polynomial import chebyshev
@@ -35,13 +44,24 @@ from .params import check_chain, check_positive
 
 LOG = logging.getLogger(__name__)
 
-DEGREES = (8, 16, 32, 64, 128)  #: Chebyshev degrees tried per dimension
+FIRST_DEGREES = (8, 16)  #: the first two degrees tried; later ones are predicted
+MAX_DEGREE = 160  #: per hinge angle
 MAX_SOLVES = 20_000  #: refuse surrogates that would need more fluid solves than this
+CHECKS_PER_HINGE = 24  #: pseudo-random validation shapes per hinge angle
 CONTACT_MARGIN = 0.8  #: default half-width, as a fraction of the contact-free box
+CACHE_FORMAT = 1  #: bump when the surrogate's construction changes, to invalidate caches
 
 
 class OutsideDomainError(ValueError):
     """The shape left the surrogate's box."""
+
+
+def cache_dir() -> Path | None:
+    """Where built surrogates are kept: ``$SWIMMER_CACHE`` (``off`` disables), else ``~/.cache/swimmer-fmu``."""
+    setting = os.environ.get("SWIMMER_CACHE", "")
+    if setting.lower() == "off":
+        return None
+    return Path(setting) if setting else Path.home() / ".cache" / "swimmer-fmu"
 
 
 def contact_free_half_width(b: float, l: float, n_hinges: int, xtol: float = 1e-6) -> float:
@@ -68,19 +88,14 @@ def contact_free_half_width(b: float, l: float, n_hinges: int, xtol: float = 1e-
     return lo
 
 
-def _scaled_difference(first: np.ndarray, second: np.ndarray) -> float:
-    """``max |first - second| / sqrt(M_ii M_jj)`` for stacked ``(body, fluid)`` parts, ``M = body + fluid``."""
-    d = np.diag(second[0] + second[1])
-    return float(np.max(np.abs(first - second) / np.sqrt(np.outer(d, d))))
-
-
-def _chebyshev_points(degree: int) -> np.ndarray:
-    """Chebyshev points of the second kind ``cos(pi k / degree)``, ``k = 0..degree``."""
-    return np.cos(np.pi * np.arange(degree + 1) / degree)
+def _scaled_error(predicted: np.ndarray, exact: np.ndarray) -> float:
+    """``max |predicted - exact| / sqrt(M_ii M_jj)`` over stacked ``(body, fluid)`` parts, ``M = body + fluid``."""
+    d = np.diag(exact[0] + exact[1])
+    return float(np.max(np.abs(predicted - exact) / np.sqrt(np.outer(d, d))))
 
 
 def _coefficients(values: np.ndarray, n_dims: int) -> np.ndarray:
-    """Chebyshev coefficients of the interpolant of ``values`` given on the tensor grid (DCT-I per axis)."""
+    """Chebyshev coefficients of the interpolant of ``values`` on the tensor grid of second-kind points (DCT-I)."""
     coef = values
     for axis in range(n_dims):
         degree = values.shape[axis] - 1
@@ -90,6 +105,16 @@ def _coefficients(values: np.ndarray, n_dims: int) -> np.ndarray:
             index[axis] = end
             coef[tuple(index)] *= 0.5
     return coef
+
+
+def _series_at(coef: np.ndarray, x: np.ndarray, n_dims: int) -> np.ndarray:
+    """Evaluate the tensor series ``coef`` (leading ``n_dims`` axes) at the points ``x`` (samples, n_dims)."""
+    angle = np.arccos(np.clip(x, -1.0, 1.0))
+    out = coef
+    for m in range(n_dims):
+        basis = np.cos(angle[:, m, None] * np.arange(coef.shape[m]))  # (samples, length of axis m)
+        out = np.einsum("sa,a...->s...", basis, out) if m == 0 else np.einsum("sa,sa...->s...", basis, out)
+    return out
 
 
 class ChebyshevInertia:
@@ -104,14 +129,14 @@ class ChebyshevInertia:
     nodes : int
         Nodes per link of the spectral solves it interpolates.
     error_estimate : float
-        Scaled difference between the degree ``degree/2`` interpolant and fresh solves (an upper estimate).
+        Largest scaled error found at the validation shapes (``<= tol``).
     solves : int
-        Number of fluid solves it took to build.
+        Fluid solves it took to build (0 when loaded from the cache).
     """
 
     def __init__(self, b: float, l: float, n_links: int, half_width: float | None = None, tol: float = DEFAULT_TOL):
         b, l, n_links = check_chain(b, l, n_links)
-        tol = check_positive("tol", tol)
+        self.tol = check_positive("tol", tol)
         self.b, self.l, self.n = b, l, n_links - 1
         if self.n == 0:
             raise ValueError("a surrogate needs at least two links (one link has a constant mass matrix)")
@@ -124,75 +149,146 @@ class ChebyshevInertia:
                 f"theta half-width {half_width:.6g} rad is too large: links touch inside the box from {limit:.6g} rad"
             )
         self.half_width = half_width
-        corners = np.array(np.meshgrid(*([[-1.0, 1.0]] * self.n), indexing="ij")).reshape(self.n, -1).T
-        self.nodes = max(choose_nodes(b, l, half_width * c, tol)[0] for c in corners)
-        self._build(tol)
+        if not self._load():
+            corners = np.array(np.meshgrid(*([[-1.0, 1.0]] * self.n), indexing="ij")).reshape(self.n, -1).T
+            self.nodes = max(choose_nodes(b, l, half_width * c, tol)[0] for c in corners)
+            self._build()
+            self._save()
+        self._prepare()
         LOG.info(
             "surrogate b=%g l=%g N=%d: |theta| <= %.4g, degree %d, %d nodes/link, %d solves, error estimate %.2e",
             b, l, n_links, half_width, self.degree, self.nodes, self.solves, self.error_estimate,
         )
 
+    # -- construction -------------------------------------------------------------------------
+
     def _parts(self, x: np.ndarray) -> np.ndarray:
+        """Stacked ``(body, fluid)`` parts at the scaled shape ``x = theta / half_width``, shape ``(2, n+3, n+3)``."""
         theta = self.half_width * x
         added = added_mass(self.b, self.l, theta, Method("bie", self.nodes))
         return np.stack(generalised_parts(self.b, self.l, theta, added))
 
-    def _build(self, tol: float) -> None:
+    def _grid_values(self, degree: int) -> np.ndarray:
+        """``_parts`` on the tensor grid of second-kind Chebyshev points, using the mirror symmetry.
+
+        Reflection about ``b1`` maps ``Theta -> -Theta`` and ``M -> S M S`` with
+        ``S = diag(1, -1, .., -1)`` (``MODEL.md`` section 3); grid point ``k`` mirrors to ``degree - k``.
+        """
         n, size = self.n, self.n + 3
-        values = None
-        self.solves, self.error_estimate = 0, np.inf
-        for degree in DEGREES:
-            if (degree + 1) ** n > MAX_SOLVES:
+        x = np.cos(np.pi * np.arange(degree + 1) / degree)
+        sign = np.r_[1.0, -np.ones(size - 1)]
+        mirror = np.outer(sign, sign)
+        values = np.empty((degree + 1,) * n + (2, size, size))
+        for index in np.ndindex(*(degree + 1,) * n):
+            image = tuple(degree - i for i in index)
+            if image < index:
+                values[index] = mirror * values[image]
+            else:
+                values[index] = self._parts(x[list(index)])
+                self.solves += 1
+        return values
+
+    def _build(self) -> None:
+        n = self.n
+        rng = np.random.default_rng(12_345)
+        checks = np.cos(np.pi * rng.uniform(0.0, 1.0, (CHECKS_PER_HINGE * n, n)))
+        exact = np.stack([self._parts(x) for x in checks])
+        self.solves = len(checks)
+        history: list[tuple[int, float]] = []
+        degree = FIRST_DEGREES[0]
+        while True:
+            if self.solves + (degree + 1) ** n // 2 > MAX_SOLVES:
                 raise ValueError(
                     f"surrogate for N={n + 1} links would need more than {MAX_SOLVES} fluid solves to reach "
-                    f"tol={tol:g} (estimate {self.error_estimate:.2e} at degree {degree // 2}); use the direct model"
+                    f"tol={self.tol:g} (error {history[-1][1]:.2e} at degree {history[-1][0]}); "
+                    "use a smaller theta half-width or the direct model"
                 )
-            x = _chebyshev_points(degree)
-            new = np.empty((degree + 1,) * n + (2, size, size))
-            known = np.zeros((degree + 1,) * n, dtype=bool)
-            if values is not None:
-                new[(slice(None, None, 2),) * n] = values
-                known[(slice(None, None, 2),) * n] = True
-            for index in np.ndindex(*known.shape):
-                if not known[index]:
-                    new[index] = self._parts(x[list(index)])
-                    self.solves += 1
-            if values is not None:
-                basis = np.cos(np.outer(np.arccos(x), np.arange(degree // 2 + 1)))  # (degree+1, degree/2+1)
-                predicted = _coefficients(values, n)
-                for axis in range(n):
-                    predicted = np.moveaxis(np.tensordot(basis, predicted, axes=(1, axis)), 0, axis)
-                self.error_estimate = max(
-                    _scaled_difference(predicted[i], new[i]) for i in np.ndindex(*known.shape) if not known[i]
-                )
-            values = new
-            if self.error_estimate <= tol:
+            coef = _coefficients(self._grid_values(degree), n)
+            predicted = _series_at(coef, checks, n)
+            error = max(_scaled_error(p, e) for p, e in zip(predicted, exact, strict=True))
+            history.append((degree, error))
+            LOG.debug("surrogate degree %d: error %.2e", degree, error)
+            if error <= self.tol:
                 break
-        else:
+            degree = self._next_degree(history)
+        self.degree, self.error_estimate, self._coef = degree, error, coef
+
+    def _next_degree(self, history: list[tuple[int, float]]) -> int:
+        """The next degree to try: the second of ``FIRST_DEGREES``, then predicted from the last two errors."""
+        degree, error = history[-1]
+        if len(history) < len(FIRST_DEGREES):
+            return FIRST_DEGREES[len(history)]
+        (d1, e1), (d2, e2) = history[-2], history[-1]
+        rate = math.log(e2 / e1) / (d2 - d1) if e1 > 0 and e2 > 0 else 0.0  # log of the geometric rate
+        guess = d2 + math.log(self.tol / e2) / rate if rate < 0 else 2 * d2
+        nxt = int(math.ceil(1.15 * guess / 2.0)) * 2  # a margin, and even (the grid's centre is a node)
+        nxt = min(max(nxt, degree + 4), 2 * degree)
+        if degree >= MAX_DEGREE:
             raise ValueError(
-                f"surrogate did not reach tol={tol:g} by degree {DEGREES[-1]} (estimate {self.error_estimate:.2e}); "
+                f"surrogate did not reach tol={self.tol:g} by degree {degree} (error {error:.2e}); "
                 "use a smaller theta half-width"
             )
-        self.degree = degree
-        coef = _coefficients(values, n)
-        total = coef[..., 0, :, :] + coef[..., 1, :, :]
-        series = [coef.reshape((degree + 1,) * n + (-1,))]
+        return min(nxt, MAX_DEGREE)
+
+    # -- cache --------------------------------------------------------------------------------
+
+    def _cache_file(self) -> Path | None:
+        folder = cache_dir()
+        if folder is None:
+            return None
+        key = repr((CACHE_FORMAT, self.b, self.l, self.n, self.half_width, self.tol)).encode()
+        return folder / f"surrogate_N{self.n + 1}_{hashlib.sha256(key).hexdigest()[:20]}.npz"
+
+    def _load(self) -> bool:
+        path = self._cache_file()
+        if path is None or not path.is_file():
+            return False
+        try:
+            with np.load(path) as data:
+                self._coef = data["coef"]
+                self.degree, self.nodes = int(data["degree"]), int(data["nodes"])
+                self.error_estimate = float(data["error_estimate"])
+        except (OSError, KeyError, ValueError) as err:
+            LOG.warning("ignoring unreadable surrogate cache %s: %s", path, err)
+            return False
+        self.solves = 0
+        return True
+
+    def _save(self) -> None:
+        path = self._cache_file()
+        if path is None:
+            return
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, coef=self._coef, degree=self.degree, nodes=self.nodes, error_estimate=self.error_estimate)
+            tmp.replace(path)
+        except OSError as err:
+            LOG.warning("could not cache the surrogate in %s: %s", path, err)
+
+    # -- evaluation ---------------------------------------------------------------------------
+
+    def _prepare(self) -> None:
+        """Stack value and derivative series into one array, so one contraction evaluates all."""
+        n, degree = self.n, self.degree
+        total = self._coef[..., 0, :, :] + self._coef[..., 1, :, :]
+        series = [self._coef.reshape((degree + 1,) * n + (-1,))]
         for m in range(n):  # derivative series, padded back to the full degree so one basis serves all
             d = chebyshev.chebder(total, axis=m) / self.half_width
             pad = [(0, 0)] * d.ndim
             pad[m] = (0, 1)
             series.append(np.pad(d, pad).reshape((degree + 1,) * n + (-1,)))
-        # one coefficient array: (body, fluid, dM/dtheta_1, .., dM/dtheta_n), each (n+3)^2 entries
+        # (body, fluid, dM/dtheta_1, .., dM/dtheta_n), each (n+3)^2 entries
         self._series = np.concatenate(series, axis=-1)
         self._orders = np.arange(degree + 1)
 
     def _check_range(self, theta: np.ndarray) -> np.ndarray:
         x = np.asarray(theta, dtype=float) / self.half_width
         if np.any(np.abs(x) > 1.0):
-            i = int(np.argmax(np.abs(x).reshape(-1, self.n).max(axis=0)))
-            value = float(np.asarray(theta).reshape(-1, self.n)[:, i][np.argmax(np.abs(x).reshape(-1, self.n)[:, i])])
+            flat = np.asarray(theta, dtype=float).reshape(-1, self.n)
+            row, i = np.unravel_index(np.argmax(np.abs(flat)), flat.shape)
             raise OutsideDomainError(
-                f"theta{i + 1} = {value:.6g} rad left the added-mass surrogate's range "
+                f"theta{i + 1} = {flat[row, i]:.6g} rad left the added-mass surrogate's range "
                 f"|theta| <= {self.half_width:.6g} rad; widen it (theta half-width) or use the direct model"
             )
         return x
@@ -216,20 +312,28 @@ class ChebyshevInertia:
     def evaluate_many(self, thetas: np.ndarray) -> GeneralisedMass:
         """Batched ``evaluate`` for shapes ``thetas`` of shape ``(samples, n)``; each field gains a leading axis."""
         x = self._check_range(np.asarray(thetas, dtype=float).reshape(-1, self.n))
-        bases = np.cos(np.arccos(x)[..., None] * self._orders)  # (samples, n, degree+1)
-        out = np.einsum("sa,a...->s...", bases[:, 0], self._series)
-        for m in range(1, self.n):
-            out = np.einsum("sa,sa...->s...", bases[:, m], out)
         size = self.n + 3
-        out = out.reshape(len(x), -1, size, size)
+        out = _series_at(self._series, x, self.n).reshape(len(x), -1, size, size)
         return GeneralisedMass(out[:, 0], out[:, 1], out[:, 2:])
+
+    def hessian(self, theta: np.ndarray) -> np.ndarray:
+        """Second shape derivatives ``d^2 M / dtheta_i dtheta_j``, shape ``(n, n, n+3, n+3)`` (for linearisation)."""
+        x = self._check_range(theta)
+        total = self._coef[..., 0, :, :] + self._coef[..., 1, :, :]
+        size, n = self.n + 3, self.n
+        out = np.empty((n, n, size, size))
+        for i in range(n):
+            for j in range(n):
+                d = chebyshev.chebder(chebyshev.chebder(total, axis=i), axis=j) / self.half_width**2
+                out[i, j] = _series_at(d, x[None, :], n)[0]
+        return out
 
 
 class DirectInertia:
     """A spectral solve per call; ``dM_added`` by fourth-order central differences with step ``h`` (rad)."""
 
     def __init__(self, b: float, l: float, n_links: int, method: "str | Method" = "bie", tol: float = DEFAULT_TOL,
-                 h: float = 2e-3):
+                 h: float = 1e-3):
         self.b, self.l, n_links = check_chain(b, l, n_links)
         self.n = n_links - 1
         self.method, self.tol, self.h = Method.parse(method), check_positive("tol", tol), h
@@ -274,22 +378,51 @@ class RigidInertia:
         return GeneralisedMass(*(np.broadcast_to(a, (count,) + a.shape) for a in (v.body, v.fluid, v.d_matrix)))
 
 
+class HybridInertia:
+    """``ChebyshevInertia`` inside its box, ``DirectInertia`` (automatic resolution, same ``tol``) outside."""
+
+    def __init__(self, surrogate: ChebyshevInertia):
+        self.surrogate = surrogate
+        self.b, self.l, self.n, self.half_width = surrogate.b, surrogate.l, surrogate.n, surrogate.half_width
+        self.direct = DirectInertia(surrogate.b, surrogate.l, surrogate.n + 1, "bie", surrogate.tol)
+        self.direct_calls = 0
+
+    def evaluate(self, theta: np.ndarray) -> GeneralisedMass:
+        """``M(Theta)`` parts and ``dM/dTheta`` from whichever model covers ``theta``."""
+        if max(abs(float(t)) for t in theta) <= self.half_width:
+            return self.surrogate.evaluate(theta)
+        if self.direct_calls == 0:
+            LOG.warning("shape %s left the surrogate's box |theta| <= %.4g: using direct solves (slow)",
+                        np.round(theta, 4).tolist(), self.half_width)
+        self.direct_calls += 1
+        return self.direct.evaluate(theta)
+
+    def evaluate_many(self, thetas: np.ndarray) -> GeneralisedMass:
+        """Batched ``evaluate`` (samples, n); each field gains a leading axis."""
+        thetas = np.asarray(thetas, dtype=float).reshape(-1, self.n)
+        inside = np.all(np.abs(thetas) <= self.half_width, axis=1)
+        if inside.all():
+            return self.surrogate.evaluate_many(thetas)
+        parts = [self.evaluate(theta) for theta in thetas]
+        return GeneralisedMass(*(np.stack([getattr(p, f) for p in parts]) for f in ("body", "fluid", "d_matrix")))
+
+
 @lru_cache(maxsize=16)
 def inertia_model(b: float, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL,
                   half_width: float | None = None, surrogate: bool | None = None):
     """The mass-matrix model a simulation should use (cached per arguments).
 
-    ``surrogate=None`` picks the Chebyshev surrogate for 2 and 3 links with the spectral method,
-    the direct model otherwise (panels, or longer chains).
+    ``surrogate=None`` picks the surrogate (``HybridInertia``) for 2 and 3 links with the automatic
+    spectral method, the direct model otherwise (fixed resolutions, panels, or longer chains).
     """
     b, l, n_links = check_chain(b, l, n_links)
     if n_links == 1:
         return RigidInertia(b)
     parsed = Method.parse(method)
     if surrogate is None:
-        surrogate = parsed.kind == "bie" and n_links <= 3
+        surrogate = parsed.kind == "bie" and parsed.size is None and n_links <= 3
     if surrogate:
         if parsed.kind != "bie" or parsed.size is not None:
             raise ValueError(f"the surrogate interpolates the automatic spectral solver ('bie'); got {method!r}")
-        return ChebyshevInertia(b, l, n_links, half_width, tol)
+        return HybridInertia(ChebyshevInertia(b, l, n_links, half_width, tol))
     return DirectInertia(b, l, n_links, parsed, tol)

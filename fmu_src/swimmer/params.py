@@ -87,3 +87,14 @@ def check_positive(name: str, value: float) -> float:
     if x <= 0.0:
         raise ValueError(f"{name} must be > 0, got {x!r}")
     return x
+
+
+RTOL_RANGE = (1e-14, 1e-2)  #: relative tolerances the integrator accepts
+
+
+def check_rtol(rtol: float) -> float:
+    """Integrator relative tolerance: finite, in ``RTOL_RANGE``."""
+    rtol = check_finite("rtol", rtol)
+    if not RTOL_RANGE[0] <= rtol <= RTOL_RANGE[1]:
+        raise ValueError(f"rtol must be in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}], got {rtol!r}")
+    return rtol

@@ -1,14 +1,12 @@
 """Time integration of the swimmer with scipy's DOP853 (8th order, dense output).
 
 ``Stepper`` advances one trajectory to any later time (the FMU calls it once per communication
-step, so its results do not depend on the step); ``simulate`` samples a whole run. Both watch
-two events after every accepted step, located on the dense output by Brent's method:
-
-- contact: the smallest signed link clearance reaches zero (``geometry.pair_clearance``);
-- the shape leaves the added-mass surrogate's box (when a surrogate is used).
-
-Either stops the run with a ``SimulationError`` that says when and why and carries what was
-computed up to then.
+step, so its results do not depend on the step); ``simulate`` samples a whole run. After every
+accepted step the contact margin (``geometry.ContactMonitor``) is checked; a contact is located
+on the dense output by Brent's method. A contact, or a failure inside a step (the mass matrix
+cannot be evaluated: links about to touch, the added mass not resolvable to its tolerance, an
+integrator failure), stops the run with a ``SimulationError`` that says when and why and
+carries what was computed up to then.
 """
 
 from __future__ import annotations
@@ -21,9 +19,9 @@ import numpy as np
 from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
-from .inertia_model import ChebyshevInertia
 from .dynamics import Conserved, Swimmer
-from .params import check_positive, check_vector
+from .geometry import ContactError
+from .params import check_positive, check_rtol, check_vector
 
 DEFAULT_RTOL = 1e-10
 ATOL_RATIO = 1e-2  #: absolute tolerance = ATOL_RATIO * rtol (the state's entries are O(0.1 .. 1))
@@ -83,11 +81,13 @@ class Trajectory:
 
     def drift(self, body_length: float) -> dict[str, float]:
         """Largest deviations from the initial values: energy relative to ``E(0)``, linear momentum
-        relative to ``|p(0)|``, angular momentum relative to ``|p(0)| * body_length``."""
+        relative to ``|p(0)|``, angular momentum relative to ``|p(0)| * body_length``. A zero
+        reference (a body at rest, or with no net momentum) leaves that drift absolute."""
         c = self.conserved
-        p0 = math.hypot(c.px[0], c.py[0])
+        p0 = math.hypot(c.px[0], c.py[0]) or 1.0
+        e0 = abs(c.E[0]) or 1.0
         return {
-            "E": float(np.max(np.abs(c.E - c.E[0])) / abs(c.E[0])),
+            "E": float(np.max(np.abs(c.E - c.E[0])) / e0),
             "p": float(np.max(np.hypot(c.px - c.px[0], c.py - c.py[0])) / p0),
             "h": float(np.max(np.abs(c.h - c.h[0])) / (p0 * body_length)),
         }
@@ -95,6 +95,10 @@ class Trajectory:
 
 class Stepper:
     """One trajectory of ``swimmer`` from ``y0`` at ``t0``, advanced on demand.
+
+    The pose is integrated relative to the initial pose ``(x0, y0, beta0)`` and mapped back on
+    output, so a translated or rotated start gives bit-for-bit the same shape and velocity
+    history, and the pose moved by exactly that rigid motion (the model's symmetry).
 
     Parameters
     ----------
@@ -109,28 +113,27 @@ class Stepper:
 
     def __init__(self, swimmer: Swimmer, y0, rtol: float = DEFAULT_RTOL, t0: float = 0.0):
         self.swimmer = swimmer
-        self.rtol = check_positive("rtol", rtol)
-        if not 1e-14 <= self.rtol <= 1e-2:
-            raise ValueError(f"rtol must be in [1e-14, 1e-2], got {rtol!r}")
+        self.rtol = check_rtol(rtol)
         y0 = check_vector("initial state", y0, 2 * swimmer.n + 6)
         value, pair = swimmer.clearance(y0)
         if value <= 0.0:
             raise ValueError(f"initial shape has links {pair[0]} and {pair[1]} touching or overlapping")
-        model = swimmer.model
-        self._half_width = model.half_width if isinstance(model, ChebyshevInertia) else None
-        if self._half_width is not None and self._domain_margin(y0) < 0.0:
-            raise ValueError(
-                f"initial shape {np.round(swimmer.split(y0)[1], 6).tolist()} is outside the added-mass surrogate's "
-                f"range |theta| <= {self._half_width:.6g} rad; widen it or use the direct model"
-            )
         self.t, self.y = float(t0), y0
+        self._origin = y0[-3:].copy()
+        relative = y0.copy()
+        relative[-3:] = 0.0
         # one solver for the whole trajectory: stepped on demand, sampled on its dense output
-        self._solver = DOP853(swimmer.rhs, self.t, y0, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
+        self._solver = DOP853(swimmer.rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
         self._dense = None  # interpolant of the last accepted step
 
-    def _domain_margin(self, y: np.ndarray) -> float:
-        theta = self.swimmer.split(y)[1]
-        return self._half_width - float(np.max(np.abs(theta), initial=0.0))
+    def _absolute(self, relative: np.ndarray) -> np.ndarray:
+        """The state with its pose mapped from the initial pose's frame back to the inertial one."""
+        x0, y0, beta0 = self._origin
+        c, s = math.cos(beta0), math.sin(beta0)
+        out = relative.copy()
+        dx, dy, dbeta = relative[-3:]
+        out[-3:] = (x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta)
+        return out
 
     def _clearance(self, y: np.ndarray) -> float:
         return self.swimmer.clearance(y)[0]
@@ -156,36 +159,31 @@ class Stepper:
         solver = self._solver
         while solver.t < t_end:
             t_old, y_old = solver.t, solver.y.copy()
-            message = solver.step()
+            try:
+                message = solver.step()
+            except (ValueError, np.linalg.LinAlgError) as err:
+                self.t, self.y = t_old, self._absolute(y_old)
+                what = "links touch" if isinstance(err, ContactError) else "the mass matrix failed"
+                raise SimulationError(f"{what} in the step after t={t_old:.10g}: {err}", t_old) from err
             if solver.status == "failed":
-                self.t, self.y = t_old, y_old
+                self.t, self.y = t_old, self._absolute(y_old)
                 raise SimulationError(f"integrator failed at t={t_old:.10g}: {message}", t_old)
             dense = solver.dense_output()
             self._check_events(t_old, y_old, solver.t, solver.y, dense)
             self._dense = dense
-        self.t, self.y = t_end, self._dense(t_end)
+        self.t, self.y = t_end, self._absolute(self._dense(t_end))
         return self.y
 
     def _check_events(self, t_old, y_old, t_new, y_new, dense) -> None:
-        checks = [(self._clearance, "contact")]
-        if self._half_width is not None:
-            checks.append((self._domain_margin, "domain"))
-        for func, kind in checks:
-            if func(y_new) > 0.0:
-                continue
-            t_hit = brentq(lambda t: func(dense(t)), t_old, t_new, xtol=1e-12) if func(y_old) > 0.0 else t_old
-            y_hit = dense(t_hit)
-            self.t, self.y, self._dense = t_hit, y_hit, dense
-            if kind == "contact":
-                _, pair = self.swimmer.clearance(y_hit)
-                theta = self.swimmer.split(y_hit)[1]
-                angles = ", ".join(f"theta{i + 1}={v:.6g}" for i, v in enumerate(theta))
-                raise SimulationError(f"links {pair[0]} and {pair[1]} touch at t={t_hit:.10g} ({angles} rad)", t_hit)
-            theta = self.swimmer.split(y_hit)[1]
-            i = int(np.argmax(np.abs(theta)))
-            raise SimulationError(
-                f"theta{i + 1} reached {theta[i]:.6g} rad at t={t_hit:.10g}, the edge of the added-mass surrogate's "
-                f"range |theta| <= {self._half_width:.6g}; widen it (--theta-range) or use the direct model", t_hit)
+        if self._clearance(y_new) > 0.0:
+            return
+        t_hit = brentq(lambda t: self._clearance(dense(t)), t_old, t_new, xtol=1e-12)
+        y_hit = self._absolute(dense(t_hit))
+        self.t, self.y, self._dense = t_hit, y_hit, dense
+        _, pair = self.swimmer.clearance(y_hit)
+        theta = self.swimmer.split(y_hit)[1]
+        angles = ", ".join(f"theta{i + 1}={v:.6g}" for i, v in enumerate(theta))
+        raise SimulationError(f"links {pair[0]} and {pair[1]} touch at t={t_hit:.10g} ({angles} rad)", t_hit)
 
 
 def output_times(t_end: float, dt_out: float) -> np.ndarray:

@@ -79,8 +79,12 @@ def inertia_scale(b: float, added: np.ndarray) -> np.ndarray:
 
 
 def scaled_difference(b: float, first: np.ndarray, second: np.ndarray) -> float:
-    """``max_ij |first_ij - second_ij| / sqrt(s_i s_j)``, with ``s`` the inertia scale of ``second``."""
-    s = inertia_scale(b, second)
+    """``max_ij |first_ij - second_ij| / sqrt(s_i s_j)``, with ``s`` the inertia scale of ``second``.
+
+    (``|s|`` is used: an under-resolved matrix near contact can have a negative scale, and then
+    the difference is large anyway.)
+    """
+    s = np.abs(inertia_scale(b, second))
     return float(np.max(np.abs(first - second) / np.sqrt(np.outer(s, s))))
 
 

@@ -1,0 +1,313 @@
+"""The ``swimmer`` console command: single runs and the paper's nonlinear experiments.
+
+    swimmer simulate --links 2 --b 0.1 --k 0.35 --theta 0.1 --t-end 80 --csv run.csv --plot run
+    swimmer paper-runs --out results/
+
+Each run writes its samples as CSV (``Trajectory.write_csv``), optionally three PNGs
+(``swimmer.plots``), and prints one summary line. Exit status: 0 when every run reached its end
+time; 2 on bad input (an argparse-style ``swimmer: error: ..`` line, never a traceback); 3 when a
+run stopped early (``SimulationError``), after writing what it had computed.
+
+Everything is nondimensional: lengths in ``a`` (a link's semi-major axis), times in ``a / U``,
+velocities in ``U``, stiffness in ``rho pi a^2 U^2``, angles in radians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import plots
+from .added_mass import Method
+from .dynamics import Swimmer
+from .geometry import A
+from .params import (
+    MAX_LINKS,
+    RTOL_RANGE,
+    check_finite,
+    check_n_links,
+    check_rtol,
+    check_stiffness,
+    check_vector,
+)
+from .simulate import DEFAULT_RTOL, SimulationError, Trajectory, output_times, simulate
+
+PROG = "swimmer"
+EXIT_OK, EXIT_USAGE, EXIT_STOPPED = 0, 2, 3
+
+# The paper's nonlinear experiments (MODEL.md section 6): two links, eta0 = (u, v, Omega, theta1, dtheta1).
+PAPER_B = (0.1, 0.2)
+PAPER_K = (0.2, 0.35, 0.5)
+PAPER_L = 1.1
+PAPER_ETA0 = {"u": 1.0, "v": 0.0, "omega": 0.0, "theta": (0.1,), "dtheta": (0.0,)}
+PAPER_T_END = 80.0
+SUMMARY_FIELDS = ("b", "k", "status", "t_final", "max_abs_theta1", "max_abs_beta", "drift_E", "drift_p", "drift_h")
+
+UNITS = ("units (nondimensional): lengths in a (semi-major axis of a link), times in a/U, velocities in U, "
+         "angular velocities in U/a, stiffness in rho*pi*a^2*U^2, angles in rad")
+
+
+@dataclass
+class RunSummary:
+    """What one run reached: its end, extreme angles, conservation drifts and cost.
+
+    ``max_abs_theta`` has one entry per hinge; ``drift`` is ``Trajectory.drift``'s dict (``E, p, h``);
+    ``message`` is the ``SimulationError``'s text when the run stopped early.
+    """
+
+    b: float
+    k: tuple[float, ...]
+    t_final: float
+    max_abs_theta: tuple[float, ...]
+    max_abs_beta: float
+    drift: dict[str, float]
+    seconds: float
+    message: str | None = None
+
+    @property
+    def status(self) -> str:
+        """``"ok"`` or ``"stopped"``."""
+        return "ok" if self.message is None else "stopped"
+
+    @property
+    def label(self) -> str:
+        """``b=0.1 k=0.35`` (stiffnesses comma-separated; no ``k`` for one link)."""
+        k = f" k={','.join(f'{v:g}' for v in self.k)}" if self.k else ""
+        return f"b={self.b:g}{k}"
+
+    def line(self) -> str:
+        """The one-line summary the command prints."""
+        stopped = "" if self.message is None else " (stopped early)"
+        angles = "".join(f" max|theta{i + 1}|={v:.4g}" for i, v in enumerate(self.max_abs_theta))
+        d = self.drift
+        return (f"{self.label}: t={self.t_final:.6g}{stopped}{angles} max|beta|={self.max_abs_beta:.4g} "
+                f"drift E={d['E']:.2g} p={d['p']:.2g} h={d['h']:.2g} ({self.seconds:.1f} s)")
+
+    def row(self) -> dict[str, object]:
+        """The run's row of ``summary.csv`` (``SUMMARY_FIELDS`` plus ``max_abs_theta2..`` for longer chains)."""
+        row = {"b": f"{self.b:g}", "k": ";".join(f"{v:g}" for v in self.k), "status": self.status,
+               "t_final": f"{self.t_final:.17g}"}
+        row.update({f"max_abs_theta{i + 1}": f"{v:.17g}" for i, v in enumerate(self.max_abs_theta)})
+        row["max_abs_beta"] = f"{self.max_abs_beta:.17g}"
+        row.update({f"drift_{name}": f"{value:.6g}" for name, value in self.drift.items()})
+        return row
+
+
+def body_length(n_links: int, l: float) -> float:
+    """Tip-to-tip length of the straight chain, ``2 (N - 1) l + 2 a``: the lever arm of the ``h`` drift."""
+    return 2.0 * (n_links - 1) * l + 2.0 * A
+
+
+def summarise(swimmer: Swimmer, traj: Trajectory, seconds: float, message: str | None = None) -> RunSummary:
+    """A ``RunSummary`` of ``traj`` (a complete run, or a partial one with the stop's ``message``)."""
+    cols = traj.columns()
+    n = swimmer.n
+    return RunSummary(
+        b=swimmer.b,
+        k=tuple(float(v) for v in swimmer.k),
+        t_final=float(traj.t[-1]),
+        max_abs_theta=tuple(float(np.max(np.abs(cols[f"theta{i + 1}"]))) for i in range(n)),
+        max_abs_beta=float(np.max(np.abs(cols["beta"]))),
+        drift=traj.drift(body_length(n + 1, swimmer.l)),
+        seconds=seconds,
+        message=message,
+    )
+
+
+def run_case(swimmer: Swimmer, y0: np.ndarray, t_end: float, dt_out: float, rtol: float, csv_path,
+             plot_prefix=None) -> RunSummary:
+    """Simulate one case, write its CSV (and the three PNGs when ``plot_prefix`` is given), summarise it.
+
+    A run that stops early (``SimulationError``) still writes the samples it has; the summary then
+    carries the error's message. ``seconds`` is the integration's wall time.
+    """
+    start = time.perf_counter()
+    try:
+        traj, message = simulate(swimmer, y0, t_end, dt_out, rtol), None
+    except SimulationError as err:
+        traj, message = err.trajectory, str(err)
+    seconds = time.perf_counter() - start
+    traj.write_csv(csv_path)
+    summary = summarise(swimmer, traj, seconds, message)
+    if plot_prefix is not None:
+        plots.plot_all(traj, plot_prefix, title=summary.label)
+    return summary
+
+
+def report(summary: RunSummary) -> int:
+    """Print the summary line (and the stop's message on stderr); return the run's exit status."""
+    print(summary.line(), flush=True)
+    if summary.message is None:
+        return EXIT_OK
+    print(f"error: {summary.message}", file=sys.stderr, flush=True)
+    return EXIT_STOPPED
+
+
+def check_integration(t_end: float, dt_out: float, rtol: float) -> None:
+    """Validate the integration options up front, before any (costly) added-mass solve."""
+    output_times(t_end, dt_out)  # t_end > 0, dt_out > 0, not too many samples
+    check_rtol(rtol)  # before any fluid solve
+
+
+def per_hinge(option: str, values, n_links: int) -> np.ndarray:
+    """``values`` of a per-hinge option as an array, checked to hold exactly ``N - 1`` finite numbers."""
+    values = [] if values is None else list(values)
+    if len(values) != n_links - 1:
+        raise ValueError(f"--links {n_links} needs exactly {n_links - 1} value(s) of {option} (one per hinge), "
+                         f"got {len(values)}")
+    return check_vector(option.lstrip("-"), values, n_links - 1)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``swimmer simulate``: one run from the command line's parameters."""
+    n_links = check_n_links(args.links)
+    k = check_stiffness(per_hinge("--k", args.k, n_links), n_links - 1)
+    theta = per_hinge("--theta", args.theta if args.theta is not None else [0.0] * (n_links - 1), n_links)
+    dtheta = per_hinge("--dtheta", args.dtheta if args.dtheta is not None else [0.0] * (n_links - 1), n_links)
+    velocity = [check_finite(name, value) for name, value in (("u", args.u), ("v", args.v), ("omega", args.omega))]
+    check_integration(args.t_end, args.dt_out, args.rtol)
+    method = Method.parse(args.added_mass)
+    swimmer = Swimmer(args.b, k, args.l, method=str(method), half_width=args.theta_range)
+    y0 = swimmer.state(theta, dtheta, *velocity)
+    return report(run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, args.csv, args.plot))
+
+
+def write_summary(path, summaries: list[RunSummary]) -> None:
+    """``summary.csv``: one row per run, columns ``SUMMARY_FIELDS``."""
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=SUMMARY_FIELDS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(s.row() for s in summaries)
+
+
+def cmd_paper_runs(args: argparse.Namespace) -> int:
+    """``swimmer paper-runs``: the six two-link runs of MODEL.md section 6 (every one, even after a stop)."""
+    check_integration(args.t_end, args.dt_out, args.rtol)
+    method = str(Method.parse(args.added_mass))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries, status = [], EXIT_OK
+    for b in PAPER_B:
+        for k in PAPER_K:
+            swimmer = Swimmer(b, [k], PAPER_L, method=method)
+            y0 = swimmer.state(**PAPER_ETA0)
+            stem = out / f"b{b:g}_k{k:g}"
+            summary = run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, f"{stem}.csv", stem)
+            status = max(status, report(summary))
+            summaries.append(summary)
+    write_summary(out / "summary.csv", summaries)
+    return status
+
+
+def _add_run_options(parser: argparse.ArgumentParser, t_end_default: float | None):
+    """Integration and added-mass options common to both subcommands; returns the added-mass group."""
+    group = parser.add_argument_group("integration (DOP853)")
+    if t_end_default is None:
+        group.add_argument("--t-end", type=float, required=True, metavar="T",
+                           help="end time, > 0 (units a/U; required)")
+    else:
+        group.add_argument("--t-end", type=float, default=t_end_default, metavar="T",
+                           help="end time, > 0 (units a/U; default: %(default)g)")
+    group.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
+                       help=f"relative tolerance of DOP853, in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}]; "
+                            "absolute tolerance 1e-2 * rtol (default: %(default)g)")
+    group.add_argument("--dt-out", type=float, default=0.01, metavar="DT",
+                       help="output sampling interval, > 0 (units a/U; default: %(default)g)")
+    fluid = parser.add_argument_group("added mass")
+    fluid.add_argument("--added-mass", default="bie", metavar="METHOD",
+                       help="added-mass solver: 'bie' (spectral boundary integral, nodes chosen automatically; "
+                            "2 and 3 links use its Chebyshev surrogate), 'bie:Q' (Q nodes per link), "
+                            "'panels:P' (P Hess-Smith panels per link) (default: %(default)s)")
+    return fluid
+
+
+def _add_simulate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate", help="integrate one swimmer and write its trajectory as CSV (and PNGs)",
+        description="Integrate one chain of ellipses coasting in an ideal fluid; write the samples as CSV "
+                    "and print a summary line. Exit status 3 (after writing the partial run) if it stops early.",
+        epilog=UNITS)
+    chain = p.add_argument_group("chain")
+    chain.add_argument("--links", type=int, required=True, metavar="N",
+                       help=f"number of links N, in [1, {MAX_LINKS}] (required)")
+    chain.add_argument("--b", type=float, required=True, help="aspect ratio b/a of every link, > 0 (required)")
+    chain.add_argument("--k", type=float, nargs="*", default=[], metavar="K",
+                       help="torsional spring stiffness of each hinge, >= 0, exactly N-1 values "
+                            "(units rho*pi*a^2*U^2; required when N > 1)")
+    chain.add_argument("--l", type=float, default=1.1,
+                       help="centre-to-hinge distance, > 1 (units a; default: %(default)g)")
+    start = p.add_argument_group("initial state (pose at the origin, link 0 along e1)")
+    start.add_argument("--theta", type=float, nargs="*", metavar="T",
+                       help="shape angles theta_i, N-1 values (rad; default: all 0)")
+    start.add_argument("--dtheta", type=float, nargs="*", metavar="D",
+                       help="shape angle rates dtheta_i/dt, N-1 values (units U/a; default: all 0)")
+    start.add_argument("--u", type=float, default=1.0,
+                       help="velocity of link 0 along its axis b1 (units U; default: %(default)g)")
+    start.add_argument("--v", type=float, default=0.0,
+                       help="velocity of link 0 across its axis, along b2 (units U; default: %(default)g)")
+    start.add_argument("--omega", type=float, default=0.0,
+                       help="angular velocity Omega of link 0 (units U/a; default: %(default)g)")
+    fluid = _add_run_options(p, t_end_default=None)
+    fluid.add_argument("--theta-range", type=float, default=None, metavar="RAD",
+                       help="half-width of the box |theta_i| <= RAD the added-mass surrogate covers (rad; "
+                            "default: 0.8 of the contact-free half-width); a run stops when a shape leaves it")
+    output = p.add_argument_group("output")
+    output.add_argument("--csv", required=True, metavar="PATH", help="CSV file to write (required)")
+    output.add_argument("--plot", metavar="PREFIX", default=None,
+                        help="also write PREFIX_trajectory.png, PREFIX_angles.png, PREFIX_energy.png "
+                             "(default: no plots)")
+    p.set_defaults(func=cmd_simulate)
+
+
+def _add_paper_runs(subparsers) -> None:
+    eta0 = PAPER_ETA0
+    p = subparsers.add_parser(
+        "paper-runs", help="the paper's six two-link nonlinear runs",
+        description=f"The nonlinear experiments of Jing & Kanso (2012): two links, l = {PAPER_L:g}, "
+                    f"b in {{{', '.join(f'{b:g}' for b in PAPER_B)}}}, "
+                    f"k in {{{', '.join(f'{k:g}' for k in PAPER_K)}}}, "
+                    f"eta0 = (u, v, Omega, theta1, dtheta1) = ({eta0['u']:g}, {eta0['v']:g}, {eta0['omega']:g}, "
+                    f"{eta0['theta'][0]:g}, {eta0['dtheta'][0]:g}), pose at the origin. Writes DIR/b{{b}}_k{{k}}.csv, "
+                    "DIR/b{b}_k{k}_{trajectory,angles,energy}.png and DIR/summary.csv. Exit status 3 if any run "
+                    "stopped early (all runs are still done).",
+        epilog=UNITS)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder, created if missing (required)")
+    _add_run_options(p, t_end_default=PAPER_T_END)
+    p.set_defaults(func=cmd_paper_runs)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``swimmer`` argument parser with its subcommands."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="Elastic articulated swimmer in an ideal fluid (Jing & Kanso 2012).", epilog=UNITS)
+    subparsers = parser.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
+    _add_simulate(subparsers)
+    _add_paper_runs(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``swimmer`` command with ``argv`` (default ``sys.argv[1:]``); return the exit status.
+
+    Never raises ``SystemExit``: argparse's own exits (``--help``, usage errors) become return values.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:
+        return EXIT_OK if exit_.code is None else exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
+    try:
+        return args.func(args)
+    except ValueError as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

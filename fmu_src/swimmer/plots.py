@@ -1,0 +1,135 @@
+"""Figures of a simulated run: path of link 0, angles, and the energy exchange (PNG files).
+
+Every function takes a ``swimmer.simulate.Trajectory`` and a path, writes one PNG and returns
+the path. Figures are built with matplotlib's object-oriented API on an Agg canvas: nothing is
+registered with ``pyplot``, no interactive backend is touched, and each figure is closed (its
+canvas and artists dropped) as soon as it is saved. matplotlib is imported only here.
+
+All quantities are nondimensional: lengths in ``a``, times in ``a / U``, energies in
+``rho pi a^2 U^2``; angles in radians.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+DPI = 120  #: resolution of the PNGs
+TIME_LABEL = r"$t$ (nondimensional, $a/U$)"
+ENERGY_LABEL = r"energy (nondimensional, $\rho \pi a^2 U^2$)"
+
+
+def _figure(rows: int = 1, height_ratios=None, size=(7.0, 5.0)):
+    """A figure on an Agg canvas and its ``rows`` stacked axes (shared time axis when ``rows > 1``)."""
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, sharex=rows > 1, squeeze=False, gridspec_kw={"height_ratios": height_ratios})
+    return fig, list(axes[:, 0])
+
+
+def _save(fig: Figure, path, title: str) -> Path:
+    """Write ``fig`` as a PNG to ``path``, then close it; return the path."""
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    fig.savefig(path, format="png", dpi=DPI)
+    fig.clear()  # drop the artists; the figure was never known to pyplot, so nothing else holds it
+    return path
+
+
+def _hinges(cols: dict[str, np.ndarray]) -> int:
+    """Number of hinge angles ``theta1..`` among the columns."""
+    return sum(1 for name in cols if name.startswith("theta"))
+
+
+def plot_trajectory(traj, path, title: str = "") -> Path:
+    """The path ``(x0(t), y0(t))`` of link 0's centre, equal aspect, start and end marked.
+
+    Parameters
+    ----------
+    traj : swimmer.simulate.Trajectory
+    path : str or Path
+        PNG file to write.
+    title : str
+        Figure title (none when empty).
+    """
+    cols = traj.columns()
+    fig, (ax,) = _figure(size=(7.0, 4.5))
+    ax.plot(cols["x"], cols["y"], lw=1.2, color="C0")
+    ax.plot(cols["x"][0], cols["y"][0], "o", color="C2", label=f"start, $t={cols['t'][0]:g}$")
+    ax.plot(cols["x"][-1], cols["y"][-1], "s", color="C3", label=f"end, $t={cols['t'][-1]:.4g}$")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(r"$x_0$ (nondimensional, $a$)")
+    ax.set_ylabel(r"$y_0$ (nondimensional, $a$)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    return _save(fig, path, title)
+
+
+def plot_angles(traj, path, title: str = "") -> Path:
+    """Link 0's orientation ``beta0(t)`` (top) and the shape angles ``theta_i(t)`` (bottom).
+
+    Parameters
+    ----------
+    traj : swimmer.simulate.Trajectory
+    path : str or Path
+        PNG file to write.
+    title : str
+        Figure title (none when empty).
+    """
+    cols = traj.columns()
+    t = cols["t"]
+    fig, (top, bottom) = _figure(rows=2)
+    top.plot(t, cols["beta"], color="C0")
+    top.set_ylabel(r"$\beta_0$ (rad)")
+    n = _hinges(cols)
+    for i in range(n):
+        bottom.plot(t, cols[f"theta{i + 1}"], color=f"C{i + 1}", label=rf"$\theta_{{{i + 1}}}$")
+    if n:
+        bottom.legend(loc="upper right", fontsize="small")
+    else:
+        bottom.text(0.5, 0.5, "one link: no shape angles", ha="center", va="center", transform=bottom.transAxes)
+    bottom.set_ylabel(r"$\theta_i$ (rad)")
+    bottom.set_xlabel(TIME_LABEL)
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+    return _save(fig, path, title)
+
+
+def plot_energy(traj, path, title: str = "") -> Path:
+    """The energy exchange ``T_body, T_fluid, V`` and their sum ``E`` (top), and ``(E - E0) / E0`` (bottom).
+
+    Parameters
+    ----------
+    traj : swimmer.simulate.Trajectory
+    path : str or Path
+        PNG file to write.
+    title : str
+        Figure title (none when empty).
+    """
+    cols = traj.columns()
+    t = cols["t"]
+    fig, (top, bottom) = _figure(rows=2, height_ratios=[3, 1], size=(7.0, 5.5))
+    for name, label, style in (("T_body", r"$T_\mathrm{body}$", "-"), ("T_fluid", r"$T_\mathrm{fluid}$", "-"),
+                               ("V", r"$V$ (springs)", "-"), ("E", r"$E$ (total)", "--")):
+        top.plot(t, cols[name], style, label=label)
+    top.set_ylabel(ENERGY_LABEL)
+    top.legend(loc="center right", fontsize="small")
+    e = cols["E"]
+    bottom.plot(t, (e - e[0]) / e[0], color="k", lw=0.8)
+    bottom.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
+    bottom.set_ylabel(r"$(E - E_0)/E_0$")
+    bottom.set_xlabel(TIME_LABEL)
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+    return _save(fig, path, title)
+
+
+def plot_all(traj, prefix, title: str = "") -> list[Path]:
+    """The three figures, written to ``PREFIX_trajectory.png``, ``PREFIX_angles.png``, ``PREFIX_energy.png``."""
+    prefix = str(prefix)
+    return [func(traj, f"{prefix}_{name}.png", title)
+            for name, func in (("trajectory", plot_trajectory), ("angles", plot_angles), ("energy", plot_energy))]

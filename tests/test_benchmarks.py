@@ -1,0 +1,52 @@
+"""Speed figures (pytest-benchmark): the added mass, the surrogate and a whole two-link run.
+
+Targets from the issue, read off the benchmark table rather than asserted: M_added for two links
+at accuracy 1e-10 under 5 ms at b = 0.1 (and its time at b = 0.01); one two-link T = 80 run at
+rtol 1e-10 under 2 s. Compare ratios within one run: the machine is shared.
+"""
+
+import numpy as np
+import pytest
+
+from swimmer.added_mass import Method, added_mass, choose_nodes
+from swimmer.dynamics import Swimmer
+from swimmer.inertia_model import ChebyshevInertia
+from swimmer.simulate import simulate
+
+
+@pytest.mark.parametrize("b", [0.1, 0.01])
+def test_bench_added_mass_two_links(benchmark, b):
+    """One configuration at the resolution that reaches 1e-10 (chosen once, as a simulation does)."""
+    theta = np.array([0.3])
+    nodes, _ = choose_nodes(b, 1.1, theta, 1e-10)
+    benchmark.extra_info["nodes"] = nodes
+    result = benchmark(added_mass, b, 1.1, theta, Method("bie", nodes))
+    assert result.shape == (6, 6)
+
+
+def test_bench_added_mass_two_links_automatic(benchmark):
+    """The same including the automatic choice of resolution (several solves)."""
+    result = benchmark(added_mass, 0.1, 1.1, np.array([0.3]))
+    assert result.shape == (6, 6)
+
+
+def test_bench_surrogate_build_two_links(benchmark, monkeypatch):
+    monkeypatch.setenv("SWIMMER_CACHE", "off")
+    model = benchmark.pedantic(ChebyshevInertia, args=(0.1, 1.1, 2), rounds=2, iterations=1)
+    benchmark.extra_info.update(degree=model.degree, solves=model.solves)
+    assert model.error_estimate <= 1e-10
+
+
+def test_bench_rhs_two_links(benchmark):
+    swimmer = Swimmer(0.1, [0.35])
+    y = swimmer.state(theta=[0.1])
+    assert benchmark(swimmer.rhs, 0.0, y).shape == y.shape
+
+
+def test_bench_paper_run_two_links(benchmark):
+    """b = 0.1, k = 0.35, eta0 = (1, 0, 0, 0.1, 0), T = 80, rtol 1e-10, output every 0.01 (surrogate built)."""
+    swimmer = Swimmer(0.1, [0.35])
+    y0 = swimmer.state(theta=[0.1])
+    run = benchmark.pedantic(simulate, args=(swimmer, y0, 80.0, 0.01, 1e-10), rounds=3, iterations=1)
+    benchmark.extra_info["nfev"] = run.nfev
+    assert run.t[-1] == 80.0

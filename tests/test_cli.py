@@ -1,0 +1,155 @@
+"""The ``swimmer`` command, run in-process through ``swimmer.cli.main`` (its return value is the exit status)."""
+
+import csv
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swimmer import cli
+from swimmer.simulate import SimulationError
+
+SRC = Path(__file__).resolve().parents[1] / "fmu_src"
+TWO_LINKS = ["simulate", "--links", "2", "--b", "0.1", "--k", "0.35"]
+SUMMARY = re.compile(r"^b=\S+( k=\S+)?: t=\S+ .*max\|beta\|=\S+ drift E=\S+ p=\S+ h=\S+ \(\d+\.\d s\)$")
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_two_links_csv_header_and_initial_row(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    argv = TWO_LINKS + ["--theta", "0.1", "--dtheta", "0.05", "--u", "0.9", "--v", "0.02", "--omega", "-0.01",
+                        "--t-end", "2", "--csv", str(out)]
+    assert cli.main(argv) == 0
+    header, data = read_csv(out)
+    assert ",".join(header) == "t,x,y,beta,u,v,Omega,theta1,dtheta1,E,T_body,T_fluid,V,px,py,h"
+    first = dict(zip(header, data[0], strict=True))
+    expected = {"t": 0, "x": 0, "y": 0, "beta": 0, "u": 0.9, "v": 0.02, "Omega": -0.01, "theta1": 0.1,
+                "dtheta1": 0.05, "V": 0.5 * 0.35 * 0.1**2}
+    for name, value in expected.items():
+        assert first[name] == pytest.approx(value, abs=1e-15), name
+    assert first["E"] == pytest.approx(first["T_body"] + first["T_fluid"] + first["V"], rel=1e-14)
+    assert data[-1, 0] == 2.0 and len(data) == 201
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1 and SUMMARY.match(lines[0]) and lines[0].startswith("b=0.1 k=0.35: t=2 ")
+
+
+def test_three_links_header_order(tmp_path):
+    out = tmp_path / "run.csv"
+    # panels: the direct model (a three-link Chebyshev surrogate takes about a minute to build)
+    argv = ["simulate", "--links", "3", "--b", "0.2", "--k", "0.3", "0.4", "--theta", "0.1", "-0.05",
+            "--added-mass", "panels:8", "--t-end", "0.5", "--dt-out", "0.1", "--csv", str(out)]
+    assert cli.main(argv) == 0
+    header, data = read_csv(out)
+    assert ",".join(header) == "t,x,y,beta,u,v,Omega,theta1,theta2,dtheta1,dtheta2,E,T_body,T_fluid,V,px,py,h"
+    assert data[0, header.index("theta2")] == -0.05 and data[-1, 0] == 0.5
+
+
+def test_plot_writes_three_pngs(tmp_path, capsys):
+    prefix = tmp_path / "fig"
+    argv = TWO_LINKS + ["--theta", "0.1", "--t-end", "2", "--csv", str(tmp_path / "run.csv"), "--plot", str(prefix)]
+    assert cli.main(argv) == 0
+    for name in ("trajectory", "angles", "energy"):
+        png = tmp_path / f"fig_{name}.png"
+        assert png.stat().st_size > 1000 and png.read_bytes()[:8] == PNG_MAGIC
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"--b": "0"}, "b (aspect ratio b/a) must be > 0"),
+        ({"--b": "nan"}, "b must be a finite real number"),
+        ({"--k": "-1"}, "k1 (spring stiffness) must be >= 0"),
+        ({"--k": ["0.2", "0.3"]}, "--links 2 needs exactly 1 value(s) of --k"),
+        ({"--l": "1"}, "l (centre-to-hinge distance"),
+        ({"--t-end": "0"}, "t_end must be > 0"),
+        ({"--dt-out": "-0.1"}, "dt_out must be > 0"),
+        ({"--rtol": "1"}, "rtol must be in"),
+        ({"--added-mass": "foo"}, "added-mass method 'foo' not understood"),
+        ({"--links": "0"}, "number of links must be an integer in [1, 12]"),
+        ({"--b": "abc"}, "argument --b: invalid float value"),
+    ],
+    ids=["b=0", "b=nan", "k=-1", "k-count", "l=1", "t_end=0", "dt_out<0", "rtol=1", "added-mass", "links=0", "b=abc"],
+)
+def test_bad_input_exits_2_naming_the_parameter(tmp_path, capsys, change, message):
+    options = {"--links": "2", "--b": "0.1", "--k": "0.35", "--t-end": "1", "--csv": str(tmp_path / "run.csv")}
+    options.update(change)
+    argv = ["simulate"]
+    for key, value in options.items():
+        argv += [key] + (value if isinstance(value, list) else [value])
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "error: " in err and message in err and "Traceback" not in err
+    assert not (tmp_path / "run.csv").exists()
+
+
+def test_help_documents_defaults_and_units(capsys):
+    assert cli.main(["simulate", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for fragment in ("--rtol", "default: 1e-10", "default: 0.01", "default: bie", "default: 1.1", "rho*pi*a^2*U^2",
+                     "units a/U", "--theta-range"):
+        assert fragment in text
+
+
+def test_paper_runs(tmp_path, capsys):
+    out = tmp_path / "paper"
+    assert cli.main(["paper-runs", "--out", str(out), "--t-end", "1", "--dt-out", "0.1"]) == 0
+    stems = [f"b{b}_k{k}" for b in ("0.1", "0.2") for k in ("0.2", "0.35", "0.5")]
+    assert sorted(p.name for p in out.glob("*.csv")) == sorted([f"{s}.csv" for s in stems] + ["summary.csv"])
+    assert sorted(p.name for p in out.glob("*.png")) == sorted(
+        f"{s}_{kind}.png" for s in stems for kind in ("trajectory", "angles", "energy"))
+    assert all(p.stat().st_size > 1000 for p in out.glob("*.png"))
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 6 and all(SUMMARY.match(line) for line in lines)
+    with open(out / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == list(cli.SUMMARY_FIELDS)
+    assert [(r["b"], r["k"], r["status"]) for r in rows] == [
+        (b, k, "ok") for b in ("0.1", "0.2") for k in ("0.2", "0.35", "0.5")]
+    for row in rows:
+        assert float(row["t_final"]) == 1.0 and 0.1 <= float(row["max_abs_theta1"]) < 0.2
+        assert all(float(row[f"drift_{q}"]) < 1e-8 for q in "Eph")
+
+
+def test_stopped_run_exits_3_and_keeps_the_partial_csv(tmp_path, capsys, monkeypatch):
+    """The CLI side of an early stop, with ``simulate`` made to stop at t = 0.5."""
+    real = cli.simulate
+
+    def stopping(swimmer, y0, t_end, dt_out, rtol):
+        part = real(swimmer, y0, 0.5, dt_out, rtol)
+        raise SimulationError("links 0 and 1 touch at t=0.5 (theta1=2.7 rad)", 0.5, part)
+
+    monkeypatch.setattr(cli, "simulate", stopping)
+    out = tmp_path / "run.csv"
+    assert cli.main(TWO_LINKS + ["--theta", "0.1", "--t-end", "5", "--csv", str(out)]) == 3
+    captured = capsys.readouterr()
+    assert "error: links 0 and 1 touch at t=0.5" in captured.err
+    assert SUMMARY.match(captured.out.strip()) and "t=0.5 (stopped early)" in captured.out
+    assert read_csv(out)[1][-1, 0] == 0.5
+
+
+def test_contact_exits_3_with_partial_csv(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    argv = ["simulate", "--links", "2", "--b", "0.1", "--k", "0", "--theta", "2.6", "--dtheta", "5.0",
+            "--added-mass", "panels:8", "--rtol", "1e-8", "--t-end", "5", "--csv", str(out)]
+    code = cli.main(argv)
+    assert "links 0 and 1 touch" in capsys.readouterr().err
+    assert code == 3
+    assert read_csv(out)[1][-1, 0] < 5
+
+
+def test_module_help_in_subprocess():
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(SRC), os.environ.get("PYTHONPATH")])))
+    result = subprocess.run([sys.executable, "-m", "swimmer.cli", "--help"], env=env, capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert "simulate" in result.stdout and "paper-runs" in result.stdout
