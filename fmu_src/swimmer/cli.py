@@ -256,7 +256,8 @@ def _add_simulate(subparsers) -> None:
     fluid = _add_run_options(p, t_end_default=None)
     fluid.add_argument("--theta-range", type=float, default=None, metavar="RAD",
                        help="half-width of the box |theta_i| <= RAD the added-mass surrogate covers (rad; "
-                            "default: 0.8 of the contact-free half-width); a run stops when a shape leaves it")
+                            "default: 0.8 of the contact-free half-width); outside it a run goes on with "
+                            "slow direct solves")
     output = p.add_argument_group("output")
     output.add_argument("--csv", required=True, metavar="PATH", help="CSV file to write (required)")
     output.add_argument("--plot", metavar="PREFIX", default=None,
