@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import plots
+from . import linear, plots
 from .added_mass import Method
 from .dynamics import Swimmer
 from .geometry import A
@@ -220,20 +221,12 @@ def _add_run_options(parser: argparse.ArgumentParser, t_end_default: float | Non
     group.add_argument("--dt-out", type=float, default=0.01, metavar="DT",
                        help="output sampling interval, > 0 (units a/U; default: %(default)g)")
     fluid = parser.add_argument_group("added mass")
-    fluid.add_argument("--added-mass", default="bie", metavar="METHOD",
-                       help="added-mass solver: 'bie' (spectral boundary integral, nodes chosen automatically; "
-                            "2 and 3 links use its Chebyshev surrogate), 'bie:Q' (Q nodes per link), "
-                            "'panels:P' (P Hess-Smith panels per link) (default: %(default)s)")
+    _add_added_mass_option(fluid)
     return fluid
 
 
-def _add_simulate(subparsers) -> None:
-    p = subparsers.add_parser(
-        "simulate", help="integrate one swimmer and write its trajectory as CSV (and PNGs)",
-        description="Integrate one chain of ellipses coasting in an ideal fluid; write the samples as CSV "
-                    "and print a summary line. Exit status 3 (after writing the partial run) if it stops early.",
-        epilog=UNITS)
-    chain = p.add_argument_group("chain")
+def _add_chain_options(parser: argparse.ArgumentParser) -> None:
+    chain = parser.add_argument_group("chain")
     chain.add_argument("--links", type=int, required=True, metavar="N",
                        help=f"number of links N, in [1, {MAX_LINKS}] (required)")
     chain.add_argument("--b", type=float, required=True, help="aspect ratio b/a of every link, > 0 (required)")
@@ -242,6 +235,67 @@ def _add_simulate(subparsers) -> None:
                             "(units rho*pi*a^2*U^2; required when N > 1)")
     chain.add_argument("--l", type=float, default=1.1,
                        help="centre-to-hinge distance, > 1 (units a; default: %(default)g)")
+
+
+def _add_added_mass_option(group) -> None:
+    group.add_argument("--added-mass", default="bie", metavar="METHOD",
+                       help="added-mass solver: 'bie' (spectral boundary integral, nodes chosen automatically; "
+                            "2 and 3 links use its Chebyshev surrogate), 'bie:Q' (Q nodes per link), "
+                            "'panels:P' (P Hess-Smith panels per link) (default: %(default)s)")
+
+
+def _add_stability(subparsers) -> None:
+    p = subparsers.add_parser(
+        "stability", help="linear stability of the coast motion: spectrum, verdict, dominant mode",
+        description="Linearise the reduced equations about the coast eta_e = (1, 0, .., 0) and print the "
+                    "eigenvalues, the verdict (stable when every |Re lambda| <= tolerance, a Bauer-Fike bound "
+                    "from the accuracy of the added mass) and the dominant mode (smallest nonzero frequency; "
+                    "eigenvector in the order u, v, Omega, theta_i, dtheta_i, largest entry scaled to 1).",
+        epilog=UNITS)
+    _add_chain_options(p)
+    _add_added_mass_option(p.add_argument_group("added mass"))
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(func=cmd_stability)
+
+
+def cmd_stability(args: argparse.Namespace) -> int:
+    """``swimmer stability``: the coast motion's spectrum, as a table or JSON."""
+    n_links = check_n_links(args.links)
+    k = check_stiffness(per_hinge("--k", args.k, n_links), n_links - 1)
+    method = Method.parse(args.added_mass)
+    data = linear.coast_data(args.b, args.l, n_links, str(method))
+    result = linear.analyse(linear.jacobian(data, k))
+    report = {
+        "links": n_links, "b": data.b, "l": data.l, "k": k.tolist(), "added_mass": str(method),
+        "eigenvalues": [[float(z.real), float(z.imag)] for z in result.eigenvalues],
+        "stable": result.stable, "tolerance": result.tolerance, "max_real_part": result.max_real,
+        "dominant_mode": {"frequency": result.frequency, "real": result.mode.real.tolist(),
+                          "imag": result.mode.imag.tolist(),
+                          "order": ["u", "v", "Omega"] + [f"theta{i + 1}" for i in range(n_links - 1)]
+                          + [f"dtheta{i + 1}" for i in range(n_links - 1)]},
+    }
+    if args.json:
+        print(json.dumps(report))
+        return EXIT_OK
+    print(f"coast motion of {n_links} link(s), b={data.b:g} l={data.l:g} k={k.tolist()} ({method}):")
+    for z in sorted(result.eigenvalues, key=lambda z: (z.real, z.imag)):
+        print(f"  lambda = {z.real:+.10e} {z.imag:+.10e} i")
+    verdict = "stable" if result.stable else "unstable"
+    print(f"{verdict}: max Re lambda = {result.max_real:.3e}, tolerance {result.tolerance:.1e}")
+    if np.isfinite(result.frequency):
+        parts = ", ".join(f"{name}={z.real:+.4f}{z.imag:+.4f}i"
+                          for name, z in zip(report["dominant_mode"]["order"], result.mode, strict=True))
+        print(f"dominant mode: frequency {result.frequency:.10g}; {parts}")
+    return EXIT_OK
+
+
+def _add_simulate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate", help="integrate one swimmer and write its trajectory as CSV (and PNGs)",
+        description="Integrate one chain of ellipses coasting in an ideal fluid; write the samples as CSV "
+                    "and print a summary line. Exit status 3 (after writing the partial run) if it stops early.",
+        epilog=UNITS)
+    _add_chain_options(p)
     start = p.add_argument_group("initial state (pose at the origin, link 0 along e1)")
     start.add_argument("--theta", type=float, nargs="*", metavar="T",
                        help="shape angles theta_i, N-1 values (rad; default: all 0)")
@@ -290,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
     _add_simulate(subparsers)
     _add_paper_runs(subparsers)
+    _add_stability(subparsers)
     return parser
 
 

@@ -1,0 +1,207 @@
+"""Linearisation about the coast motion: Jacobian, spectrum, stability verdict, modes, linear reference.
+
+The coast ``eta_e = (1, 0, 0, 0.., 0)`` (``MODEL.md`` section 5) is a relative equilibrium. With
+``zeta = e1 + dzeta`` and ``Theta = dTheta``, and the mirror symmetry of the straight chain
+(``M(0)`` couples ``u`` to nothing, so ``g = M_uu e1``), the reduced equations linearise to
+
+    M(0) dzeta' = dF - sum_k dthetadot_k (dM_k e1)
+    dF_u = 0,   dF_v = -M_uu dOmega,
+    dF_Omega = M_uu dv - (M(0) dzeta)_v - sum_i (dM_i)_{v,u} dtheta_i,
+    dF_theta_i = (dM_i e1) . dzeta + 1/2 sum_j d^2 M_uu / dtheta_i dtheta_j dtheta_j - k_i dtheta_i,
+
+so ``A`` needs only ``M(0)``, the first columns of ``dM_i(0)`` and the Hessian of ``M_uu`` at 0,
+and is affine in the stiffnesses: ``A(k) = A_0 + sum_i k_i A_i``. ``CoastData`` holds that fluid
+data, computed once per ``(b, l, N)``.
+
+State order of ``A``: ``(u, v, Omega, theta_1..n, thetadot_1..n)``, size ``2n + 3``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from .added_mass import DEFAULT_TOL
+from .inertia_model import ChebyshevInertia, contact_free_half_width, inertia_model
+from .params import check_chain, check_stiffness
+
+LOCAL_HALF_WIDTH = 0.2  #: half-width (rad) of the local surrogate used for the derivatives at Theta = 0
+ACCURACY_MARGIN = 10.0  #: the Jacobian's entries are trusted to ACCURACY_MARGIN * tol (relative to |A|)
+
+
+@dataclass(frozen=True)
+class CoastData:
+    """The fluid data the linearisation needs, for one ``(b, l, N)`` (nondimensional).
+
+    Attributes
+    ----------
+    M : ndarray, shape (n+3, n+3)
+        ``M(0)``.
+    dM_u : ndarray, shape (n, n+3)
+        ``dM_i(0) e1``: the first column of each shape derivative.
+    hess_uu : ndarray, shape (n, n)
+        ``d^2 M_uu / dtheta_i dtheta_j`` at 0.
+    tol : float
+        Scaled accuracy of ``M`` that these derive from.
+    """
+
+    b: float
+    l: float
+    n: int
+    M: np.ndarray
+    dM_u: np.ndarray
+    hess_uu: np.ndarray
+    tol: float
+
+
+def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL) -> CoastData:
+    """Fluid data at the straight shape from a local Chebyshev surrogate (``bie``) or differences (others).
+
+    With the spectral method the derivatives are those of a Chebyshev interpolant on
+    ``|theta_i| <= min(0.2, 0.5 x contact-free half-width)`` validated to ``tol``; with ``bie:Q`` or
+    ``panels:P`` they are central differences of the direct model (step 1e-2 rad, 4th order).
+    """
+    b, l, n_links = check_chain(b, l, n_links)
+    n = n_links - 1
+    if n == 0:
+        model = inertia_model(b, l, 1)
+        M = model.evaluate(np.zeros(0)).matrix
+        return CoastData(b, l, 0, M, np.zeros((0, 3)), np.zeros((0, 0)), tol)
+    zero = np.zeros(n)
+    if method == "bie":
+        half = min(LOCAL_HALF_WIDTH, 0.5 * contact_free_half_width(b, l, n))
+        local = ChebyshevInertia(b, l, n_links, half_width=half, tol=tol)
+        value = local.evaluate(zero)
+        hess = local.hessian(zero)[:, :, 0, 0]
+    else:
+        model = inertia_model(b, l, n_links, method, tol, None, False)
+        value = model.evaluate(zero)
+        hess = _hessian_uu(model, n, h=1e-2)
+    return CoastData(b, l, n, value.matrix, value.d_matrix[:, :, 0], hess, tol)
+
+
+def _hessian_uu(model, n: int, h: float) -> np.ndarray:
+    """``d^2 M_uu / dtheta_i dtheta_j`` at 0 by 4th-order central differences of ``model``."""
+    def uu(theta):
+        return model.evaluate(np.asarray(theta, dtype=float)).matrix[0, 0]
+
+    out = np.empty((n, n))
+    eye = np.eye(n)
+    for i in range(n):
+        for j in range(i, n):
+            if i == j:
+                f = [uu(s * h * eye[i]) for s in (-2, -1, 0, 1, 2)]
+                out[i, i] = (-f[0] + 16 * f[1] - 30 * f[2] + 16 * f[3] - f[4]) / (12 * h * h)
+            else:
+                d = {(a, c): uu(h * (a * eye[i] + c * eye[j])) for a in (-1, 1) for c in (-1, 1)}
+                out[i, j] = out[j, i] = (d[1, 1] - d[1, -1] - d[-1, 1] + d[-1, -1]) / (4 * h * h)
+    return out
+
+
+def jacobian_parts(data: CoastData) -> tuple[np.ndarray, np.ndarray]:
+    """``(A_0, A_k)`` with ``A(k) = A_0 + sum_i k_i A_k[i]``; shapes ``(2n+3, 2n+3)`` and ``(n, 2n+3, 2n+3)``."""
+    n = data.n
+    size = 2 * n + 3
+    M, c, H = data.M, data.dM_u, data.hess_uu
+    m_uu = M[0, 0]
+    # rows of dF and of the -sum thetadot dM e1 term, against (dzeta (n+3), dtheta (n)); dzeta = (u, v, Omega, thetadot)
+    force_zeta = np.zeros((n + 3, n + 3))
+    force_theta = np.zeros((n + 3, n))
+    force_zeta[1, 2] = -m_uu
+    force_zeta[2, :] = -M[1, :]
+    force_zeta[2, 1] += m_uu
+    force_theta[2, :] = -c[:, 1]
+    force_zeta[3:, :] = c
+    force_theta[3:, :] = 0.5 * H
+    force_zeta[:, 3:] -= c.T  # - sum_k dthetadot_k dM_k e1
+    Minv = np.linalg.inv(M)
+    A0 = np.zeros((size, size))
+    # reorder zeta = (u, v, Omega, thetadot) into the state (u, v, Omega, theta, thetadot)
+    zeta_cols = np.r_[0:3, n + 3 : 2 * n + 3]
+    A0[np.ix_(zeta_cols, zeta_cols)] = Minv @ force_zeta
+    A0[np.ix_(zeta_cols, np.arange(3, n + 3))] = Minv @ force_theta
+    A0[np.arange(3, n + 3), np.arange(n + 3, 2 * n + 3)] = 1.0  # dtheta/dt = thetadot
+    Ak = np.zeros((n, size, size))
+    for i in range(n):
+        Ak[i][np.ix_(zeta_cols, [3 + i])] = -Minv[:, [3 + i]]
+    return A0, Ak
+
+
+def jacobian(data: CoastData, k) -> np.ndarray:
+    """``A(k)``, shape ``(2n+3, 2n+3)``, at the coast with ``U = 1``."""
+    k = check_stiffness(k, data.n)
+    A0, Ak = jacobian_parts(data)
+    return A0 + np.tensordot(k, Ak, axes=1)
+
+
+@dataclass(frozen=True)
+class Stability:
+    """The spectrum of ``A`` and what it says.
+
+    Attributes
+    ----------
+    eigenvalues : ndarray, complex, shape (2n+3,)
+    stable : bool
+        Every eigenvalue has ``|Re| <= tolerance``.
+    tolerance : float
+        Bauer-Fike bound ``kappa(V) * ||dA||`` with ``||dA|| = ACCURACY_MARGIN * tol * ||A||``
+        (``kappa(V)`` the eigenvector matrix's condition number), at least ``100 eps ||A||``.
+    frequency : float
+        Smallest nonzero ``|Im lambda|`` (the dominant mode), ``nan`` if none.
+    mode : ndarray, complex, shape (2n+3,)
+        Its eigenvector, scaled so that its largest entry is real and equal to 1.
+    """
+
+    eigenvalues: np.ndarray
+    stable: bool
+    tolerance: float
+    frequency: float
+    mode: np.ndarray
+
+    @property
+    def max_real(self) -> float:
+        """Largest real part."""
+        return float(self.eigenvalues.real.max())
+
+
+def analyse(A: np.ndarray, tol: float = DEFAULT_TOL) -> Stability:
+    """Eigenvalues, verdict (see ``Stability.tolerance``) and dominant mode of ``A``."""
+    eigenvalues, vectors = np.linalg.eig(A)
+    norm = np.linalg.norm(A, 2)
+    kappa = np.linalg.cond(vectors)
+    if not np.isfinite(kappa):
+        kappa = 1.0 / np.finfo(float).eps
+    tolerance = max(kappa * ACCURACY_MARGIN * tol * norm, 100 * np.finfo(float).eps * norm)
+    stable = bool(np.all(np.abs(eigenvalues.real) <= tolerance))
+    oscillating = np.abs(eigenvalues.imag) > tolerance
+    if oscillating.any():
+        candidates = np.where(oscillating & (eigenvalues.imag > 0))[0]
+        index = candidates[np.argmin(eigenvalues.imag[candidates])]
+        frequency = float(eigenvalues.imag[index])
+        mode = vectors[:, index]
+        mode = mode / mode[np.argmax(np.abs(mode))]
+    else:
+        frequency, mode = math.nan, np.full(A.shape[0], np.nan + 0j)
+    return Stability(eigenvalues, stable, float(tolerance), frequency, mode)
+
+
+def linear_reference(A: np.ndarray, delta0: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """The linearised run about the coast, with its pose: shape ``(len(times), 2n+6)``.
+
+    ``delta0`` is the initial deviation of ``eta`` (2n+3) or of ``(eta, x, y, beta)`` (2n+6) from
+    the coast ``eta_e`` with pose ``(t, 0, 0)``. The pose deviations obey ``dbeta' = dOmega``,
+    ``dx' = du``, ``dy' = dv + dbeta`` (``U = 1``); the augmented system is solved exactly,
+    ``expm(A_aug t) delta0``.
+    """
+    size = A.shape[0]
+    aug = np.zeros((size + 3, size + 3))
+    aug[:size, :size] = A
+    aug[size, 0] = 1.0  # dx' = du
+    aug[size + 1, 1] = aug[size + 1, size + 2] = 1.0  # dy' = dv + dbeta
+    aug[size + 2, 2] = 1.0  # dbeta' = dOmega
+    start = np.zeros(size + 3)
+    start[: len(delta0)] = delta0
+    return np.stack([expm(aug * t) @ start for t in np.asarray(times, dtype=float)])
