@@ -94,7 +94,7 @@ def test_nonlinear_runs_approach_the_linear_reference_quadratically():
         errors.append(np.max(np.abs(deviation - linear)))
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     assert np.all(np.abs(ratios - 4.0) < 0.4), (errors, ratios)
-    assert errors[-1] < 200 * (5e-4) ** 2  # C of order 100: the slow mode's large response (gain ~15)
+    assert errors[-1] < 60 * (5e-4) ** 2  # measured C = 48.5: the slow mode responds strongly
 
 
 def test_stability_command_json(capsys):
@@ -116,3 +116,9 @@ def test_stability_command_json(capsys):
 def test_stability_command_bad_input(argv, message, capsys):
     assert cli.main(["stability", *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_stability_command_draws_the_mode(tmp_path, capsys):
+    path = tmp_path / "mode.png"
+    assert cli.main(["stability", "--links", "3", "--b", "0.3", "--k", "0.5", "0.5", "--plot", str(path)]) == 0
+    assert path.stat().st_size > 5000 and "dominant mode" in capsys.readouterr().out

@@ -255,6 +255,8 @@ def _add_stability(subparsers) -> None:
     _add_chain_options(p)
     _add_added_mass_option(p.add_argument_group("added mass"))
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--plot", metavar="PATH", default=None,
+                   help="also draw the dominant mode (the chain at its two extremes) as a PNG")
     p.set_defaults(func=cmd_stability)
 
 
@@ -274,6 +276,9 @@ def cmd_stability(args: argparse.Namespace) -> int:
                           "order": ["u", "v", "Omega"] + [f"theta{i + 1}" for i in range(n_links - 1)]
                           + [f"dtheta{i + 1}" for i in range(n_links - 1)]},
     }
+    if args.plot and np.isfinite(result.frequency):
+        plots.plot_mode(data.b, data.l, result.mode, result.frequency, args.plot,
+                        title=f"b={data.b:g} k={','.join(f'{v:g}' for v in k)}")
     if args.json:
         print(json.dumps(report))
         return EXIT_OK

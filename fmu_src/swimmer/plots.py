@@ -133,3 +133,52 @@ def plot_all(traj, prefix, title: str = "") -> list[Path]:
     prefix = str(prefix)
     return [func(traj, f"{prefix}_{name}.png", title)
             for name, func in (("trajectory", plot_trajectory), ("angles", plot_angles), ("energy", plot_energy))]
+
+
+def plot_mode(b: float, l: float, mode: np.ndarray, frequency: float, path, amplitude: float = 0.4,
+              title: str = "") -> Path:
+    """A mode of the coast motion: the chain drawn at the two extremes of its oscillation.
+
+    The shape angles are ``theta = +- amplitude * Re(mode_theta) / max|Re(mode_theta)|`` (rad); each
+    shape is drawn about its mean link angle and its centroid, as the paper sketches bending
+    (end links symmetric) and travelling-wave (antisymmetric) modes.
+
+    Parameters
+    ----------
+    b, l : float
+        Aspect ratio and centre-to-hinge distance.
+    mode : ndarray, complex, shape (2n+3,)
+        Eigenvector in the order ``(u, v, Omega, theta_i, dtheta_i)``.
+    frequency : float
+        Its frequency (for the legend).
+    path : str or Path
+        PNG file to write.
+    """
+    from .geometry import centres, ellipse_points, link_angles
+
+    n = (len(mode) - 3) // 2
+    shape = mode[3 : 3 + n].real
+    scale = np.max(np.abs(shape)) or 1.0
+    t = np.linspace(0.0, 2.0 * np.pi, 200)
+    local = ellipse_points(b, t)
+    fig, (ax,) = _figure(size=(7.0, 3.5))
+    for sign, color, label in ((1.0, "C0", "one extreme"), (-1.0, "C3", "the other")):
+        theta = sign * amplitude * shape / scale
+        phis = link_angles(theta)
+        mean = phis.mean()
+        rot = np.array([[np.cos(mean), np.sin(mean)], [-np.sin(mean), np.cos(mean)]])  # rotation by -mean
+        points = (centres(theta, l) - centres(theta, l).mean(axis=0)) @ rot.T
+        for j, (centre, phi) in enumerate(zip(points, phis - mean, strict=True)):
+            c, s = np.cos(phi), np.sin(phi)
+            x = centre[0] + c * local[:, 0] - s * local[:, 1]
+            y = centre[1] + s * local[:, 0] + c * local[:, 1]
+            ax.fill(x, y, color=color, alpha=0.35, label=label if j == 0 else None)
+            ax.plot(x, y, color=color, lw=0.8)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(r"along the mean axis (nondimensional, $a$)")
+    ax.set_ylabel("across")
+    ax.set_title(rf"mode of frequency {frequency:.6g}: $\theta$ = " + ", ".join(f"{v / scale:+.3f}" for v in shape),
+                 fontsize="small")
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(alpha=0.3)
+    return _save(fig, path, title)
