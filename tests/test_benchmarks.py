@@ -11,6 +11,7 @@ import pytest
 from swimmer.added_mass import Method, added_mass, choose_nodes
 from swimmer.dynamics import Swimmer
 from swimmer.inertia_model import ChebyshevInertia
+from swimmer.maps import parse_range, stability_map
 from swimmer.simulate import simulate
 
 
@@ -50,3 +51,23 @@ def test_bench_paper_run_two_links(benchmark):
     run = benchmark.pedantic(simulate, args=(swimmer, y0, 80.0, 0.01, 1e-10), rounds=3, iterations=1)
     benchmark.extra_info["nfev"] = run.nfev
     assert run.t[-1] == 80.0
+
+
+def test_bench_two_link_map_paper_grid_cold(benchmark, monkeypatch, tmp_path):
+    """b 0.01:1:0.01 x k 0:2:0.001 (200,100 points), fluid solves included (empty cache)."""
+    b, k = parse_range("0.01:1:0.01", "b"), parse_range("0:2:0.001", "k")
+    counter = iter(range(100))
+
+    def cold():
+        monkeypatch.setenv("SWIMMER_CACHE", str(tmp_path / f"cold{next(counter)}"))
+        return stability_map(b, [k])
+
+    ds = benchmark.pedantic(cold, rounds=1, iterations=1)
+    assert ds.stable.shape == (100, 2001)
+
+
+def test_bench_two_link_map_paper_grid_cached(benchmark):
+    b, k = parse_range("0.01:1:0.01", "b"), parse_range("0:2:0.001", "k")
+    stability_map(b, [k])  # fill the cache
+    ds = benchmark.pedantic(stability_map, args=(b, [k]), rounds=3, iterations=1)
+    assert ds.stable.shape == (100, 2001)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import sys
 import time
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import linear, plots
+from . import linear, maps, plots
 from .added_mass import Method
 from .dynamics import Swimmer
 from .geometry import A
@@ -266,11 +267,12 @@ def cmd_stability(args: argparse.Namespace) -> int:
     k = check_stiffness(per_hinge("--k", args.k, n_links), n_links - 1)
     method = Method.parse(args.added_mass)
     data = linear.coast_data(args.b, args.l, n_links, str(method))
-    result = linear.analyse(linear.jacobian(data, k))
+    result = linear.analyse(linear.jacobian(data, k), data.accuracy)
     report = {
         "links": n_links, "b": data.b, "l": data.l, "k": k.tolist(), "added_mass": str(method),
         "eigenvalues": [[float(z.real), float(z.imag)] for z in result.eigenvalues],
         "stable": result.stable, "tolerance": result.tolerance, "max_real_part": result.max_real,
+        "fluid_accuracy": data.accuracy,
         "dominant_mode": {"frequency": result.frequency, "real": result.mode.real.tolist(),
                           "imag": result.mode.imag.tolist(),
                           "order": ["u", "v", "Omega"] + [f"theta{i + 1}" for i in range(n_links - 1)]
@@ -292,6 +294,73 @@ def cmd_stability(args: argparse.Namespace) -> int:
                           for name, z in zip(report["dominant_mode"]["order"], result.mode, strict=True))
         print(f"dominant mode: frequency {result.frequency:.10g}; {parts}")
     return EXIT_OK
+
+
+def _add_map(subparsers) -> None:
+    p = subparsers.add_parser(
+        "map", help="stability map of the coast motion over a (b, k) grid, as NetCDF and PNG",
+        description="Decide the linear stability of the coast on a grid of b and k from the characteristic "
+                    "polynomial in lambda^2 (one fluid solve set per b, cached), label the stable regions and "
+                    "their dominant modes, and, when the grid reaches b > 1, locate the bluff threshold by "
+                    "bisection to 1e-4. Writes a NetCDF file (variables stable, max_real) and a PNG (stable in "
+                    "grey).", epilog=UNITS)
+    p.add_argument("--links", type=int, required=True, metavar="N", help="2 or 3 links (required)")
+    p.add_argument("--b", required=True, metavar="START:STOP:STEP", help="aspect ratios b/a, > 0 (required)")
+    p.add_argument("--k", required=True, metavar="START:STOP:STEP",
+                   help="stiffnesses, >= 0; for three links the same range for k1 and k2 (required)")
+    p.add_argument("--cross-section", action="store_true", help="three links: only k1 = k2 = k")
+    p.add_argument("--l", type=float, default=1.1, help="centre-to-hinge distance, > 1 (default: %(default)g)")
+    p.add_argument("--out", required=True, metavar="PATH", help="NetCDF file to write (required)")
+    p.add_argument("--png", metavar="PATH", default=None,
+                   help="figure to write (default: the NetCDF path with .png; three-link volumes: the b-k1 "
+                        "slice at k2 = k1 is not drawn, use --cross-section)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_map)
+
+
+def cmd_map(args: argparse.Namespace) -> int:
+    """``swimmer map``: the stability map, its regions and the bluff threshold."""
+    n_links = check_n_links(args.links)
+    if n_links not in (2, 3):
+        raise ValueError(f"--links must be 2 or 3 for a map, got {n_links}")
+    if args.cross_section and n_links != 3:
+        raise ValueError("--cross-section needs --links 3")
+    b = maps.parse_range(args.b, "--b")
+    k = maps.parse_range(args.k, "--k")
+    if b.min() <= 0 or k.min() < 0:
+        raise ValueError("--b must be > 0 and --k >= 0 throughout the range")
+    ks = [k] if n_links == 2 or args.cross_section else [k, k]
+    ds = maps.stability_map(b, ks, args.l, progress=not args.no_progress, cross_section=args.cross_section)
+    regions = maps.stable_regions(ds, args.l)
+    ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
+    threshold = _bluff(ds, ks, args.l)
+    if threshold is not None:
+        ds.attrs["bluff_threshold_b"] = threshold
+    ds.to_netcdf(args.out, engine="scipy")
+    if len(ds["stable"].dims) == 2:
+        maps.plot_map(ds, regions, args.png or str(Path(args.out).with_suffix(".png")))
+    points = ds["stable"].size
+    print(f"{points} points, {int(ds['stable'].sum())} stable, {len(regions)} stable region(s)")
+    for r in regions:
+        extent = ", ".join(f"{d} in [{lo:.4g}, {hi:.4g}]" for d, (lo, hi) in r.extent.items())
+        print(f"  R{r.label}: {r.size} points, {extent}; dominant mode at {r.point}: {r.mode_type}, "
+              f"frequency {r.frequency:.6g}")
+    if threshold is not None:
+        print(f"bluff region begins at b = {threshold:.5f} (bisection to 1e-4)")
+    return EXIT_OK
+
+
+def _bluff(ds, ks, l: float):
+    """The bluff threshold when the grid has ``b > 1`` columns with and without stable points, else ``None``."""
+    b = ds["b"].values
+    any_stable = ds["stable"].values.reshape(len(b), -1).any(axis=1)
+    bluff = b > 1.0
+    if not (any_stable[bluff].any() and (~any_stable[bluff]).any()):
+        return None
+    first = int(np.argmax(bluff & any_stable))
+    if first == 0 or any_stable[first - 1] or b[first - 1] < 1.0:
+        return None
+    return maps.bluff_threshold(ks, float(b[first - 1]), float(b[first]), l)
 
 
 def _add_simulate(subparsers) -> None:
@@ -350,6 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate(subparsers)
     _add_paper_runs(subparsers)
     _add_stability(subparsers)
+    _add_map(subparsers)
     return parser
 
 

@@ -18,18 +18,23 @@ State order of ``A``: ``(u, v, Omega, theta_1..n, thetadot_1..n)``, size ``2n + 
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
-from .added_mass import DEFAULT_TOL
-from .inertia_model import ChebyshevInertia, contact_free_half_width, inertia_model
+from .added_mass import DEFAULT_TOL, choose_nodes
+from .inertia_model import contact_free_half_width, inertia_model
 from .params import check_chain, check_stiffness
 
-LOCAL_HALF_WIDTH = 0.2  #: half-width (rad) of the local surrogate used for the derivatives at Theta = 0
-ACCURACY_MARGIN = 10.0  #: the Jacobian's entries are trusted to ACCURACY_MARGIN * tol (relative to |A|)
+LOG = logging.getLogger(__name__)
+
+LOCAL_HALF_WIDTH = 0.1  #: half-width (rad) of the local fits for the derivatives at Theta = 0
+FIT_DEGREES = (16, 32, 64)  #: degrees of the directional fits tried (each checked against half of it)
+ACCURACY_MARGIN = 10.0  #: the Jacobian's entries are trusted to ACCURACY_MARGIN * accuracy (relative to |A|)
+WORST_ACCURACY = 1e-7  #: fluid data estimated worse than this is refused
 
 
 @dataclass(frozen=True)
@@ -44,8 +49,10 @@ class CoastData:
         ``dM_i(0) e1``: the first column of each shape derivative.
     hess_uu : ndarray, shape (n, n)
         ``d^2 M_uu / dtheta_i dtheta_j`` at 0.
-    tol : float
-        Scaled accuracy of ``M`` that these derive from.
+    accuracy : float
+        Scaled accuracy of these quantities: the requested ``tol``, or the measured estimate when
+        that is larger (bluff links, where errors of the solves are amplified by differentiation).
+        ``analyse`` derives its tolerance from it.
     """
 
     b: float
@@ -54,33 +61,96 @@ class CoastData:
     M: np.ndarray
     dM_u: np.ndarray
     hess_uu: np.ndarray
-    tol: float
+    accuracy: float
 
 
 def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL) -> CoastData:
-    """Fluid data at the straight shape from a local Chebyshev surrogate (``bie``) or differences (others).
+    """Fluid data at the straight shape: ``M(0)``, ``dM_i(0) e1`` and the Hessian of ``M_uu`` at 0.
 
-    With the spectral method the derivatives are those of a Chebyshev interpolant on
-    ``|theta_i| <= min(0.2, 0.5 x contact-free half-width)`` validated to ``tol``; with ``bie:Q`` or
-    ``panels:P`` they are central differences of the direct model (step 1e-2 rad, 4th order).
+    With the spectral method they come from one-dimensional Chebyshev interpolants of
+    ``M(t d)``, ``t`` in ``[-s, s]`` (``s = min(0.1, 0.25 x contact-free half-width)``), along the
+    axes ``d = e_i`` and the diagonals ``e_i + e_j``; only ``t >= 0`` is solved, by the mirror
+    symmetry ``M(-Theta) = S M(Theta) S``. Degrees ``D/2`` and ``D`` (nested points) are compared,
+    ``D`` in ``FIT_DEGREES``, until the derived quantities, scaled like the mass matrix, agree to ``tol``;
+    if no degree does, the best estimate is kept as ``accuracy`` (when below ``WORST_ACCURACY``).
+    With ``bie:Q`` or ``panels:P`` they are central differences of the direct model.
+
+    Raises
+    ------
+    ValueError
+        If the estimate stays above ``WORST_ACCURACY`` (the fluid data is not resolved).
     """
     b, l, n_links = check_chain(b, l, n_links)
     n = n_links - 1
     if n == 0:
-        model = inertia_model(b, l, 1)
-        M = model.evaluate(np.zeros(0)).matrix
-        return CoastData(b, l, 0, M, np.zeros((0, 3)), np.zeros((0, 0)), tol)
-    zero = np.zeros(n)
-    if method == "bie":
-        half = min(LOCAL_HALF_WIDTH, 0.5 * contact_free_half_width(b, l, n))
-        local = ChebyshevInertia(b, l, n_links, half_width=half, tol=tol)
-        value = local.evaluate(zero)
-        hess = local.hessian(zero)[:, :, 0, 0]
-    else:
+        M = inertia_model(b, l, 1).evaluate(np.zeros(0)).matrix
+        return CoastData(b, l, 0, M, np.zeros((0, 3)), np.zeros((0, 0)), tol)  # closed form
+    if method != "bie":
         model = inertia_model(b, l, n_links, method, tol, None, False)
-        value = model.evaluate(zero)
-        hess = _hessian_uu(model, n, h=1e-2)
-    return CoastData(b, l, n, value.matrix, value.d_matrix[:, :, 0], hess, tol)
+        value = model.evaluate(np.zeros(n))
+        return CoastData(b, l, n, value.matrix, value.d_matrix[:, :, 0], _hessian_uu(model, n, h=1e-2), tol)
+    half = min(LOCAL_HALF_WIDTH, 0.25 * contact_free_half_width(b, l, n))
+    directions = [np.eye(n)[i] for i in range(n)]
+    directions += [np.eye(n)[i] + np.eye(n)[j] for i in range(n) for j in range(i + 1, n)]
+    nodes = max(choose_nodes(b, l, half * d, 1e-2 * tol)[0] for d in directions)  # derivatives amplify errors
+    best = None
+    for degree in FIT_DEGREES:
+        fits = [_directional_fit(b, l, half, d, nodes, degree) for d in directions]
+        estimates = [_derivatives(fits, n, which) for which in (0, 1)]  # (coarse, fine)
+        M = fits[0][1][0]
+        scale = np.sqrt(np.diag(M))
+        error = max(np.max(np.abs(estimates[1][0] - estimates[0][0]) / scale[0] / scale),
+                    np.max(np.abs(estimates[1][1] - estimates[0][1])) / M[0, 0])
+        if best is None or error < best[0]:
+            best = (error, CoastData(b, l, n, M, estimates[1][0], estimates[1][1], max(tol, error)))
+        if error <= tol:
+            break
+    if best[0] > WORST_ACCURACY:
+        raise ValueError(f"fluid data at the straight shape not resolved (b={b:g}): best estimate {best[0]:.2e}")
+    if best[0] > tol:
+        LOG.info("fluid data at b=%g resolved to %.1e (asked %.1e); the verdict tolerance follows", b, best[0], tol)
+    return best[1]
+
+
+def _derivatives(fits, n: int, which: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(dM_i e1 (n, n+3), Hessian of M_uu (n, n))`` from the directional fits (``which``: 0 coarse, 1 fine)."""
+    first = np.stack([fits[i][which][1][:, 0] for i in range(n)])
+    hess = np.diag([fits[i][which][2][0, 0] for i in range(n)])
+    diagonal = n
+    for i in range(n):
+        for j in range(i + 1, n):
+            hess[i, j] = hess[j, i] = 0.5 * (fits[diagonal][which][2][0, 0] - hess[i, i] - hess[j, j])
+            diagonal += 1
+    return first, hess
+
+
+def _directional_fit(b: float, l: float, half: float, direction: np.ndarray, nodes: int, degree: int):
+    """``[(M, dM/dt, d2M/dt2) at t = 0]`` for Chebyshev degrees ``degree/2`` and ``degree`` of ``t -> M(t d)``."""
+    from numpy.polynomial import chebyshev
+    from scipy.fft import dct
+
+    from .added_mass import Method, added_mass
+    from .mass_matrix import generalised_parts
+
+    x = np.cos(np.pi * np.arange(degree + 1) / degree)
+    size = len(direction) + 3
+    sign = np.r_[1.0, -np.ones(size - 1)]
+    values = np.empty((degree + 1, size, size))
+    for i in range(degree // 2 + 1):  # x >= 0; the rest by the mirror symmetry
+        theta = half * x[i] * direction
+        body, fluid = generalised_parts(b, l, theta, added_mass(b, l, theta, Method("bie", nodes)))
+        values[i] = body + fluid
+        values[degree - i] = np.outer(sign, sign) * values[i]
+    out = []
+    for sub in (values[::2], values):  # degree/2 (every other point), then degree
+        d = len(sub) - 1
+        coef = dct(sub, type=1, axis=0) / d
+        coef[0] *= 0.5
+        coef[-1] *= 0.5
+        first = chebyshev.chebval(0.0, chebyshev.chebder(coef, 1)) / half
+        second = chebyshev.chebval(0.0, chebyshev.chebder(coef, 2)) / half**2
+        out.append((chebyshev.chebval(0.0, coef), first, second))
+    return out
 
 
 def _hessian_uu(model, n: int, h: float) -> np.ndarray:
@@ -147,7 +217,7 @@ class Stability:
     stable : bool
         Every eigenvalue has ``|Re| <= tolerance``.
     tolerance : float
-        Bauer-Fike bound ``kappa(V) * ||dA||`` with ``||dA|| = ACCURACY_MARGIN * tol * ||A||``
+        Bauer-Fike bound ``kappa(V) * ||dA||`` with ``||dA|| = ACCURACY_MARGIN * accuracy * ||A||``
         (``kappa(V)`` the eigenvector matrix's condition number), at least ``100 eps ||A||``.
     frequency : float
         Smallest nonzero ``|Im lambda|`` (the dominant mode), ``nan`` if none.
@@ -167,14 +237,17 @@ class Stability:
         return float(self.eigenvalues.real.max())
 
 
-def analyse(A: np.ndarray, tol: float = DEFAULT_TOL) -> Stability:
-    """Eigenvalues, verdict (see ``Stability.tolerance``) and dominant mode of ``A``."""
+def analyse(A: np.ndarray, accuracy: float = DEFAULT_TOL) -> Stability:
+    """Eigenvalues, verdict (see ``Stability.tolerance``) and dominant mode of ``A``.
+
+    ``accuracy``: the scaled accuracy of the fluid data ``A`` was built from (``CoastData.accuracy``).
+    """
     eigenvalues, vectors = np.linalg.eig(A)
     norm = np.linalg.norm(A, 2)
     kappa = np.linalg.cond(vectors)
     if not np.isfinite(kappa):
         kappa = 1.0 / np.finfo(float).eps
-    tolerance = max(kappa * ACCURACY_MARGIN * tol * norm, 100 * np.finfo(float).eps * norm)
+    tolerance = max(kappa * ACCURACY_MARGIN * accuracy * norm, 100 * np.finfo(float).eps * norm)
     stable = bool(np.all(np.abs(eigenvalues.real) <= tolerance))
     oscillating = np.abs(eigenvalues.imag) > tolerance
     if oscillating.any():

@@ -1,0 +1,352 @@
+"""Stability maps of the coast motion over ``(b, k)`` grids, decided from the characteristic polynomial.
+
+For a conservative system ``det(lambda I - A) = lambda q(lambda^2)`` (one zero eigenvalue, the
+rest in pairs ``+-lambda``), so the coast is stable exactly when every root ``mu`` of ``q`` is
+real and ``<= 0``. For two links ``q = mu^2 + a1 mu + a2`` (stable iff ``a1, a2 >= 0`` and
+``a1^2 >= 4 a2``); for three links ``q = mu^3 + a1 mu^2 + a2 mu + a3`` (stable iff all ``a_j >= 0``
+and the discriminant is ``>= 0``). Each ``A_i`` (``linear.jacobian_parts``) changes only the
+``theta_i`` column, so the determinant is affine in each ``k_i`` and the ``a_j`` are multilinear in
+``k``: ``2^n`` characteristic polynomials per ``b`` (at the corners ``k_i in {0, 1}``) give them
+everywhere, and a grid point costs a few flops. No eigendecomposition per point.
+
+The fluid data per ``b`` (``linear.coast_data``) is cached on disk with the surrogates.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .added_mass import DEFAULT_TOL
+from .inertia_model import cache_dir
+from .linear import analyse, coast_data, jacobian, jacobian_parts
+from .params import check_chain
+
+LOG = logging.getLogger(__name__)
+
+MAX_POINTS = 50_000_000  #: refuse grids larger than this (memory and time)
+CACHE_FORMAT = 1
+
+
+def parse_range(spec: str, name: str) -> np.ndarray:
+    """``"start:stop:step"`` (inclusive of ``stop``) or a single value, as an increasing array.
+
+    Raises ``ValueError`` for an empty, reversed or non-finite range, naming the option.
+    """
+    parts = str(spec).split(":")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{name} must be finite, got {spec!r}")
+    if len(values) == 1:
+        return np.array(values)
+    if len(values) != 3:
+        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}")
+    start, stop, step = values
+    if step <= 0:
+        raise ValueError(f"{name}: STEP must be > 0, got {spec!r}")
+    if stop < start:
+        raise ValueError(f"{name}: the range {spec!r} is reversed (STOP < START)")
+    count = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if count > 10_000_000:
+        raise ValueError(f"{name}: the range {spec!r} has {count} values, too many")
+    return start + step * np.arange(count)
+
+
+def _q_from_matrix(A: np.ndarray) -> np.ndarray:
+    """Coefficients ``a_1 .. a_{n+1}`` of ``q`` (monic) from ``det(lambda I - A) = lambda q(lambda^2)``."""
+    p = np.poly(A).real
+    return p[2::2]
+
+
+@dataclass(frozen=True)
+class FluidTable:
+    """Per ``b``: the corner coefficients of ``q``, shape ``(len(b), 2^n, n+1)``.
+
+    Corners in ``itertools.product((0, 1), repeat=n)`` order.
+    """
+
+    b: np.ndarray
+    l: float
+    n: int
+    corners: np.ndarray
+    tol: float
+
+
+def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL,
+                progress: bool = False) -> FluidTable:
+    """The characteristic-polynomial data for each ``b`` (one fluid solve set per ``b``, cached on disk)."""
+    b_values = np.asarray(b_values, dtype=float)
+    for b in b_values:
+        check_chain(b, l, n_links)
+    n = n_links - 1
+    path = _cache_path(b_values, l, n_links, method, tol)
+    if path is not None and path.is_file():
+        with np.load(path) as data:
+            return FluidTable(b_values, l, n, data["corners"], tol)
+    corners = np.empty((len(b_values), 2**n, n + 1))
+    iterator = b_values
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(b_values, desc=f"fluid solves ({n_links} links)", unit="b")
+    for i, b in enumerate(iterator):
+        A0, Ak = jacobian_parts(coast_data(b, l, n_links, method, tol))
+        for c, corner in enumerate(itertools.product((0.0, 1.0), repeat=n)):
+            corners[i, c] = _q_from_matrix(A0 + np.tensordot(np.array(corner), Ak, axes=1))
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, corners=corners)
+    return FluidTable(b_values, l, n, corners, tol)
+
+
+def _cache_path(b_values, l, n_links, method, tol):
+    folder = cache_dir()
+    if folder is None:
+        return None
+    key = repr((CACHE_FORMAT, np.round(b_values, 12).tobytes(), l, n_links, method, tol)).encode()
+    return folder / f"coast_N{n_links}_{hashlib.sha256(key).hexdigest()[:20]}.npz"
+
+
+def q_coefficients(corners: np.ndarray, ks: list[np.ndarray]) -> np.ndarray:
+    """Multilinear interpolation of the corner coefficients (2^n, n+1) to the grid ``ks`` (one array per hinge).
+
+    Returns shape ``grid shape + (n+1,)`` with the grid ``np.meshgrid(*ks, indexing="ij")``.
+    """
+    n = len(ks)
+    grids = np.meshgrid(*ks, indexing="ij")
+    out = np.zeros(grids[0].shape + (corners.shape[-1],)) if n else corners[0].copy()
+    for c, corner in enumerate(itertools.product((0, 1), repeat=n)):
+        weight = np.ones(grids[0].shape)
+        for i, bit in enumerate(corner):
+            weight = weight * (grids[i] if bit else 1.0 - grids[i])
+        out += weight[..., None] * corners[c]
+    return out
+
+
+def _diagonal_coefficients(corners: np.ndarray, k: np.ndarray, n: int) -> np.ndarray:
+    """``q_coefficients`` on the diagonal ``k_1 = .. = k_n = k``, shape ``(len(k), n+1)``."""
+    out = np.zeros((len(k), corners.shape[-1]))
+    for c, corner in enumerate(itertools.product((0, 1), repeat=n)):
+        ones = sum(corner)
+        out += (k**ones * (1.0 - k) ** (n - ones))[:, None] * corners[c]
+    return out
+
+
+def stable_from_q(a: np.ndarray) -> np.ndarray:
+    """The verdict from the coefficients of ``q`` (last axis), for ``n = 1`` or ``2``."""
+    if a.shape[-1] == 2:
+        a1, a2 = a[..., 0], a[..., 1]
+        return (a1 >= 0) & (a2 >= 0) & (a1 * a1 - 4 * a2 >= 0)
+    if a.shape[-1] == 3:
+        a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
+        disc = 18 * a1 * a2 * a3 - 4 * a1**3 * a3 + a1**2 * a2**2 - 4 * a2**3 - 27 * a3**2
+        return (a1 >= 0) & (a2 >= 0) & (a3 >= 0) & (disc >= 0)
+    raise ValueError(f"maps support 2 and 3 links, got a polynomial of degree {a.shape[-1]}")
+
+
+def _roots(a: np.ndarray) -> np.ndarray:
+    """Roots of the monic quadratic or cubic with coefficients ``a`` (last axis), in closed form (complex)."""
+    a = a.astype(complex)
+    if a.shape[-1] == 2:
+        root = np.sqrt(a[..., 0] ** 2 - 4 * a[..., 1])
+        return np.stack(((-a[..., 0] + root) / 2, (-a[..., 0] - root) / 2), axis=-1)
+    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
+    p = a2 - a1**2 / 3
+    q = 2 * a1**3 / 27 - a1 * a2 / 3 + a3
+    root = np.sqrt(q**2 / 4 + p**3 / 27)
+    w = -q / 2 + root
+    w = np.where(np.abs(w) < np.abs(-q / 2 - root), -q / 2 - root, w)  # the larger, for accuracy
+    u = w ** (1 / 3)
+    omega = np.exp(2j * np.pi / 3)
+    out = []
+    for j in range(3):
+        uj = u * omega**j
+        tj = np.where(np.abs(uj) > 0, uj - p / (3 * np.where(np.abs(uj) > 0, uj, 1)), 0)
+        out.append(tj - a1 / 3)
+    return np.stack(out, axis=-1)
+
+
+def max_real_part(a: np.ndarray) -> np.ndarray:
+    """``max Re lambda`` over the roots ``lambda = +-sqrt(mu)`` of ``q`` (coefficients on the last axis)."""
+    return np.abs(np.sqrt(_roots(a)).real).max(axis=-1)
+
+
+def stability_map(b_values: np.ndarray, ks: list[np.ndarray], l: float = 1.1, method: str = "bie",
+                  tol: float = DEFAULT_TOL, progress: bool = False, with_max_real: bool = True,
+                  cross_section: bool = False):
+    """The stability map over ``b x k_1 x .. x k_n`` as an ``xarray.Dataset``.
+
+    Variables: ``stable`` (bool) and ``max_real`` (``max Re lambda``), on coordinates ``b`` and
+    ``k`` (two links) or ``k1, k2`` (three links). With ``cross_section`` (three links, one ``k``
+    array given), all hinges share the stiffness: coordinates ``b`` and ``k``.
+    """
+    import xarray as xr
+
+    n = 2 if cross_section else len(ks)
+    if cross_section and len(ks) != 1:
+        raise ValueError("a cross-section k1 = k2 takes one k range")
+    size = len(b_values) * math.prod(len(k) for k in ks)
+    if size > MAX_POINTS:
+        raise ValueError(f"the grid has {size} points; at most {MAX_POINTS} are allowed")
+    if size == 0:
+        raise ValueError("the grid is empty")
+    table = fluid_table(b_values, l, n + 1, method, tol, progress)
+    shape = (len(b_values),) + tuple(len(k) for k in ks)
+    stable = np.empty(shape, dtype=bool)
+    max_real = np.full(shape, np.nan)
+    for i in range(len(b_values)):
+        if cross_section:
+            a = _diagonal_coefficients(table.corners[i], ks[0], n)
+        else:
+            a = q_coefficients(table.corners[i], ks)
+        stable[i] = stable_from_q(a)
+        if with_max_real:
+            max_real[i] = max_real_part(a)
+    names = ["k"] if len(ks) == 1 else [f"k{i + 1}" for i in range(n)]
+    coords = {"b": b_values, **dict(zip(names, ks, strict=True))}
+    dims = ["b", *names]
+    return xr.Dataset(
+        {"stable": (dims, stable), "max_real": (dims, max_real)},
+        coords=coords,
+        attrs={"links": n + 1, "l": l, "added_mass": method, "tol": tol, "cross_section": int(cross_section),
+               "description": "linear stability of the coast motion eta_e = (1, 0, .., 0); "
+                              "verdict from the characteristic polynomial in lambda^2"},
+    )
+
+
+def eigen_verdict(b: float, k, l: float = 1.1, tol: float = DEFAULT_TOL) -> bool:
+    """The eigenvalue verdict at one point (for checks): ``linear.analyse`` of ``A(k)``."""
+    k = np.atleast_1d(np.asarray(k, dtype=float))
+    data = coast_data(b, l, k.size + 1, tol=tol)
+    return analyse(jacobian(data, k), data.accuracy).stable
+
+
+def two_link_boundaries(b: float, l: float = 1.1, tol: float = DEFAULT_TOL) -> np.ndarray:
+    """The values of ``k >= 0`` where the two-link verdict can change at this ``b``: roots of ``a_1``, ``a_2``
+    (affine in ``k``) and of ``a_1^2 - 4 a_2`` (quadratic), in closed form, sorted."""
+    table = fluid_table(np.array([b]), l, 2, "bie", tol)
+    lo, hi = table.corners[0]  # k = 0 and k = 1
+    slope = hi - lo  # a_j(k) = lo_j + k slope_j
+    roots = [-lo[j] / slope[j] for j in (0, 1) if slope[j] != 0]
+    quad = np.array([slope[0] ** 2, 2 * lo[0] * slope[0] - 4 * slope[1], lo[0] ** 2 - 4 * lo[1]])
+    roots += [r.real for r in np.roots(quad) if abs(r.imag) < 1e-12]
+    return np.sort([r for r in roots if r >= 0])
+
+
+@dataclass(frozen=True)
+class Region:
+    """A connected stable region of a map.
+
+    ``extent`` maps each coordinate to its ``(min, max)`` over the region; ``point`` is the
+    region's grid point nearest its centroid; ``frequency`` and ``mode_type`` describe the dominant
+    mode there (``"bending"``: end links symmetric about the middle one, ``theta_1 ~ theta_2``, a
+    C shape of uniform curvature; ``"travelling wave"``: antisymmetric, ``theta_1 ~ -theta_2``, an
+    S shape; two links: ``"bending"``).
+    """
+
+    label: int
+    size: int
+    extent: dict
+    point: dict
+    frequency: float
+    mode_type: str
+
+
+def mode_type(mode: np.ndarray, n: int) -> str:
+    """``"bending"`` or ``"travelling wave"`` from the shape part of an eigenvector (order u, v, Omega, theta..)."""
+    if n == 1:
+        return "bending"
+    t1, t2 = mode[3], mode[4]
+    return "bending" if (t2 * np.conj(t1)).real > 0 else "travelling wave"
+
+
+JOIN_CELLS = 8  #: stable cells this many k-steps apart (or less) in neighbouring b-columns are one region
+
+
+def stable_regions(ds, l: float = 1.1, tol: float = DEFAULT_TOL) -> list[Region]:
+    """Label the connected stable regions of a map and describe each.
+
+    Cells that touch (diagonals included) belong together, and so do cells up to ``JOIN_CELLS``
+    steps apart along ``k`` (labelling is done on the mask dilated along the ``k`` axes only): the
+    thin tail of a slanted tongue moves further in ``k`` per ``b`` step than it is wide, and must
+    stay one region. Regions are then the stable cells of each label.
+    """
+    from scipy import ndimage
+
+    stable = ds["stable"].values
+    grow = np.ones((1,) + (2 * JOIN_CELLS + 1,) * (stable.ndim - 1), dtype=bool)
+    joined, count = ndimage.label(ndimage.binary_dilation(stable, structure=grow),
+                                  structure=np.ones((3,) * stable.ndim))
+    labels = np.where(stable, joined, 0)
+    dims = list(ds["stable"].dims)
+    regions = []
+    for label in range(1, count + 1):
+        index = np.argwhere(labels == label)
+        if not len(index):
+            continue
+        centre = index.mean(axis=0)
+        nearest = index[np.argmin(np.sum((index - centre) ** 2, axis=1))]
+        coords = {d: ds[d].values for d in dims}
+        point = {d: float(coords[d][i]) for d, i in zip(dims, nearest, strict=True)}
+        extent = {d: (float(coords[d][index[:, a].min()]), float(coords[d][index[:, a].max()]))
+                  for a, d in enumerate(dims)}
+        n = int(ds.attrs["links"]) - 1
+        ks = [point[d] for d in dims[1:]]
+        if ds.attrs.get("cross_section"):
+            ks = ks * n
+        data = coast_data(point["b"], l, n + 1, tol=tol)
+        result = analyse(jacobian(data, ks), data.accuracy)
+        regions.append(Region(label, len(index), extent, point, result.frequency, mode_type(result.mode, n)))
+    return sorted(regions, key=lambda r: -r.size)
+
+
+def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = 1.1, xtol: float = 1e-4,
+                    tol: float = DEFAULT_TOL) -> float:
+    """The ``b`` in ``[lo, hi]`` above which some ``k`` on the grid ``ks`` is stable, by bisection to ``xtol``.
+
+    Requires no stable point at ``lo`` and some at ``hi``.
+    """
+    n = len(ks)
+
+    def any_stable(b: float) -> bool:
+        table = fluid_table(np.array([b]), l, n + 1, "bie", tol)
+        return bool(stable_from_q(q_coefficients(table.corners[0], ks)).any())
+
+    if any_stable(lo) or not any_stable(hi):
+        raise ValueError(f"no bluff threshold in [{lo:g}, {hi:g}]: need no stable k at b={lo:g} and some at b={hi:g}")
+    while hi - lo > xtol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if any_stable(mid) else (mid, hi)
+    return 0.5 * (lo + hi)
+
+
+def plot_map(ds, regions: list[Region], path) -> None:
+    """PNG of a two-dimensional map (``b`` against ``k``): stable grey, as the paper draws it, regions annotated."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    dims = list(ds["stable"].dims)
+    if len(dims) != 2:
+        raise ValueError("plot_map draws two-dimensional maps (two links, or a cross-section)")
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    b, k = ds[dims[0]].values, ds[dims[1]].values
+    ax.pcolormesh(b, k, ds["stable"].values.T.astype(float), cmap="Greys", vmin=0, vmax=1.6, shading="nearest")
+    for r in regions:
+        ax.annotate(f"R{r.label}: {r.mode_type}\nf={r.frequency:.3g}", (r.point["b"], r.point[dims[1]]),
+                    fontsize="x-small", ha="center", color="C3")
+    ax.set_xlabel(r"$b$ (aspect ratio $b/a$)")
+    shared = " ($k_1 = k_2$)" if ds.attrs.get("cross_section") else ""
+    ax.set_ylabel(r"$k$ (nondimensional, $\rho \pi a^2 U^2$)" + shared)
+    ax.set_title(f"{ds.attrs['links']} links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
+    fig.savefig(path, dpi=120)
+    fig.clear()

@@ -1,0 +1,132 @@
+"""Stability maps: polynomial verdict against eigenvalues, regions, boundaries, bluff threshold, command."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from swimmer import cli
+from swimmer.linear import analyse, coast_data, jacobian
+from swimmer.maps import (
+    bluff_threshold,
+    fluid_table,
+    parse_range,
+    q_coefficients,
+    stability_map,
+    stable_from_q,
+    stable_regions,
+    two_link_boundaries,
+)
+
+B_COARSE = parse_range("0.01:1:0.03", "b")
+K_COARSE = parse_range("0:2:0.005", "k")
+
+
+@pytest.fixture(scope="module")
+def two_link_map():
+    return stability_map(B_COARSE, [K_COARSE])
+
+
+def test_polynomial_verdict_agrees_with_eigenvalues_away_from_boundaries(two_link_map):
+    checked = 0
+    for i, b in enumerate(B_COARSE):
+        data = coast_data(b, 1.1, 2)
+        boundaries = two_link_boundaries(b)
+        for j, k in enumerate(K_COARSE):
+            if boundaries.size and np.min(np.abs(boundaries - k)) < 1e-6:
+                continue
+            result = analyse(jacobian(data, [k]), data.accuracy)
+            assert bool(two_link_map.stable.values[i, j]) == result.stable, (b, k)
+            max_real = two_link_map.max_real.values[i, j]
+            if result.stable:
+                assert max_real < 1e-6, (b, k, max_real)
+            else:
+                assert max_real == pytest.approx(result.max_real, rel=1e-8), (b, k)
+            checked += 1
+    assert checked > 0.99 * B_COARSE.size * K_COARSE.size
+
+
+def test_three_link_polynomial_verdict_agrees_with_eigenvalues():
+    b_values, k = np.array([0.1, 0.4]), parse_range("0:2:0.1", "k")
+    ds = stability_map(b_values, [k, k])
+    near = 0
+    for i, b in enumerate(b_values):
+        data = coast_data(b, 1.1, 3)
+        for j, k1 in enumerate(k):
+            for m, k2 in enumerate(k):
+                result = analyse(jacobian(data, [k1, k2]), data.accuracy)
+                if result.tolerance < result.max_real < 1e-4:
+                    near += 1  # within reach of a boundary: either verdict is defensible
+                    continue
+                assert bool(ds.stable.values[i, j, m]) == result.stable, (b, k1, k2)
+    assert near <= 0.02 * ds.stable.size
+    assert ds.stable.values.any() and not ds.stable.values.all()
+
+
+def test_cross_section_is_the_diagonal_of_the_volume():
+    b_values, k = np.array([0.1, 0.3]), parse_range("0:1:0.05", "k")
+    volume = stability_map(b_values, [k, k]).stable.values
+    section = stability_map(b_values, [k], cross_section=True).stable.values
+    assert np.array_equal(section, np.stack([np.diag(v) for v in volume]))
+
+
+@pytest.mark.parametrize("b", [0.05, 0.1, 0.3, 0.6])
+def test_two_link_boundaries_are_exact_to_1e_6(b):
+    table = fluid_table(np.array([b]), 1.1, 2)
+    flips = 0
+    for k in two_link_boundaries(b):
+        below, above = (stable_from_q(q_coefficients(table.corners[0], [np.array([k + d])]))[0] for d in (-1e-6, 1e-6))
+        flips += below != above
+    assert flips == 2  # the stable interval's two ends
+
+
+def test_regions_of_the_two_link_map(two_link_map):
+    regions = stable_regions(two_link_map)
+    assert len(regions) == 1
+    r = regions[0]
+    assert r.extent["b"][0] == pytest.approx(0.01) and 0.6 < r.extent["b"][1] < 0.75
+    assert r.mode_type == "bending" and r.frequency > 0
+
+
+def test_bluff_threshold():
+    k = parse_range("0:2:0.01", "k")
+    b_star = bluff_threshold([k], 1.5, 2.0)
+
+    def any_stable(b):
+        return stable_from_q(q_coefficients(fluid_table(np.array([b]), 1.1, 2).corners[0], [k])).any()
+
+    assert not any_stable(b_star - 1e-4) and any_stable(b_star + 1e-4)
+    assert 1.6 < b_star < 1.7
+
+
+@pytest.mark.parametrize("spec, message", [("1:0:0.1", "reversed"), ("0:1:0", "STEP must be > 0"),
+                                           ("a:b:c", "START:STOP:STEP"), ("0:1", "START:STOP:STEP"),
+                                           ("0:nan:0.1", "finite")])
+def test_bad_ranges(spec, message):
+    with pytest.raises(ValueError, match=message):
+        parse_range(spec, "--k")
+
+
+def test_too_large_a_grid_is_refused_before_any_work():
+    with pytest.raises(ValueError, match="at most"):
+        stability_map(parse_range("0.01:1:0.0001", "b"), [parse_range("0:2:0.0001", "k")])
+
+
+def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
+    out = tmp_path / "map.nc"
+    assert cli.main(["map", "--links", "2", "--b", "0.05:0.5:0.05", "--k", "0:1:0.01", "--out", str(out),
+                     "--no-progress"]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert set(ds.data_vars) == {"stable", "max_real"} and list(ds.stable.dims) == ["b", "k"]
+    assert ds.stable.shape == (10, 101) and "regions" in ds.attrs
+    assert out.with_suffix(".png").stat().st_size > 5000
+    assert "stable region" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--links", "4", "--b", "0.1", "--k", "0:1:0.1"], "2 or 3"),
+    (["--links", "2", "--b", "0.5:0.1:0.1", "--k", "0:1:0.1"], "reversed"),
+    (["--links", "2", "--b", "0.1", "--k", "0:1:0.1", "--cross-section"], "needs --links 3"),
+])
+def test_map_command_bad_input(argv, message, tmp_path, capsys):
+    assert cli.main(["map", *argv, "--out", str(tmp_path / "m.nc"), "--no-progress"]) == 2
+    assert message in capsys.readouterr().err
