@@ -331,7 +331,7 @@ def cmd_map(args: argparse.Namespace) -> int:
         raise ValueError("--b must be > 0 and --k >= 0 throughout the range")
     ks = [k] if n_links == 2 or args.cross_section else [k, k]
     ds = maps.stability_map(b, ks, args.l, progress=not args.no_progress, cross_section=args.cross_section)
-    regions = maps.stable_regions(ds, args.l)
+    regions = maps.stable_regions(ds)
     ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
     threshold = _bluff(ds, ks, args.l)
     if threshold is not None:
@@ -343,8 +343,9 @@ def cmd_map(args: argparse.Namespace) -> int:
     print(f"{points} points, {int(ds['stable'].sum())} stable, {len(regions)} stable region(s)")
     for r in regions:
         extent = ", ".join(f"{d} in [{lo:.4g}, {hi:.4g}]" for d, (lo, hi) in r.extent.items())
+        census = ", ".join(f"{kind} {count}" for kind, count in sorted(r.census.items()))
         print(f"  R{r.label}: {r.size} points, {extent}; dominant mode at {r.point}: {r.mode_type}, "
-              f"frequency {r.frequency:.6g}")
+              f"frequency {r.frequency:.6g} (dominant type at {sum(r.census.values())} sampled points: {census})")
     if threshold is not None:
         print(f"bluff region begins at b = {threshold:.5f} (bisection to 1e-4)")
     return EXIT_OK

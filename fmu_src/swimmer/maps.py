@@ -30,7 +30,7 @@ from .params import check_chain
 LOG = logging.getLogger(__name__)
 
 MAX_POINTS = 50_000_000  #: refuse grids larger than this (memory and time)
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 
 
 def parse_range(spec: str, name: str) -> np.ndarray:
@@ -68,16 +68,20 @@ def _q_from_matrix(A: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FluidTable:
-    """Per ``b``: the corner coefficients of ``q``, shape ``(len(b), 2^n, n+1)``.
+    """Per ``b``: ``A(k) = A0 + sum_i k_i Ak[i]`` and the corner coefficients of ``q``.
 
-    Corners in ``itertools.product((0, 1), repeat=n)`` order.
+    Shapes: ``A0`` ``(len(b), 2n+3, 2n+3)``, ``Ak`` ``(len(b), n, 2n+3, 2n+3)``, ``accuracy``
+    ``(len(b),)`` (``linear.CoastData.accuracy``), ``corners`` ``(len(b), 2^n, n+1)`` in
+    ``itertools.product((0, 1), repeat=n)`` order.
     """
 
     b: np.ndarray
     l: float
     n: int
+    A0: np.ndarray
+    Ak: np.ndarray
+    accuracy: np.ndarray
     corners: np.ndarray
-    tol: float
 
 
 def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL,
@@ -90,7 +94,10 @@ def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie
     path = _cache_path(b_values, l, n_links, method, tol)
     if path is not None and path.is_file():
         with np.load(path) as data:
-            return FluidTable(b_values, l, n, data["corners"], tol)
+            return FluidTable(b_values, l, n, data["A0"], data["Ak"], data["accuracy"], data["corners"])
+    size = 2 * n + 3
+    A0s, Aks = np.empty((len(b_values), size, size)), np.empty((len(b_values), n, size, size))
+    accuracy = np.empty(len(b_values))
     corners = np.empty((len(b_values), 2**n, n + 1))
     iterator = b_values
     if progress:
@@ -98,13 +105,15 @@ def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie
 
         iterator = tqdm(b_values, desc=f"fluid solves ({n_links} links)", unit="b")
     for i, b in enumerate(iterator):
-        A0, Ak = jacobian_parts(coast_data(b, l, n_links, method, tol))
+        data = coast_data(b, l, n_links, method, tol)
+        A0s[i], Aks[i] = jacobian_parts(data)
+        accuracy[i] = data.accuracy
         for c, corner in enumerate(itertools.product((0.0, 1.0), repeat=n)):
-            corners[i, c] = _q_from_matrix(A0 + np.tensordot(np.array(corner), Ak, axes=1))
+            corners[i, c] = _q_from_matrix(A0s[i] + np.tensordot(np.array(corner), Aks[i], axes=1))
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(path, corners=corners)
-    return FluidTable(b_values, l, n, corners, tol)
+        np.savez(path, A0=A0s, Ak=Aks, accuracy=accuracy, corners=corners)
+    return FluidTable(b_values, l, n, A0s, Aks, accuracy, corners)
 
 
 def _cache_path(b_values, l, n_links, method, tol):
@@ -249,7 +258,8 @@ class Region:
     region's grid point nearest its centroid; ``frequency`` and ``mode_type`` describe the dominant
     mode there (``"bending"``: end links symmetric about the middle one, ``theta_1 ~ theta_2``, a
     C shape of uniform curvature; ``"travelling wave"``: antisymmetric, ``theta_1 ~ -theta_2``, an
-    S shape; two links: ``"bending"``).
+    S shape; two links: ``"bending"``). The dominant mode can change type inside a region where
+    two frequencies cross: ``census`` counts the types at up to ``CENSUS`` sampled points of it.
     """
 
     label: int
@@ -258,6 +268,7 @@ class Region:
     point: dict
     frequency: float
     mode_type: str
+    census: dict
 
 
 def mode_type(mode: np.ndarray, n: int) -> str:
@@ -268,11 +279,12 @@ def mode_type(mode: np.ndarray, n: int) -> str:
     return "bending" if (t2 * np.conj(t1)).real > 0 else "travelling wave"
 
 
+CENSUS = 256  #: points sampled per region for the census of dominant mode types
 JOIN_CELLS = 8  #: stable cells this many k-steps apart (or less) in neighbouring b-columns are one region
 
 
-def stable_regions(ds, l: float = 1.1, tol: float = DEFAULT_TOL) -> list[Region]:
-    """Label the connected stable regions of a map and describe each.
+def stable_regions(ds) -> list[Region]:
+    """Label the connected stable regions of a map (from ``stability_map``) and describe each.
 
     Cells that touch (diagonals included) belong together, and so do cells up to ``JOIN_CELLS``
     steps apart along ``k`` (labelling is done on the mask dilated along the ``k`` axes only): the
@@ -287,6 +299,19 @@ def stable_regions(ds, l: float = 1.1, tol: float = DEFAULT_TOL) -> list[Region]
                                   structure=np.ones((3,) * stable.ndim))
     labels = np.where(stable, joined, 0)
     dims = list(ds["stable"].dims)
+    dims = list(ds["stable"].dims)
+    coords = [ds[d].values for d in dims]
+    n = int(ds.attrs["links"]) - 1
+    table = fluid_table(coords[0], float(ds.attrs["l"]), n + 1, ds.attrs["added_mass"], float(ds.attrs["tol"]))
+    rng = np.random.default_rng(0)
+
+    def dominant(index) -> tuple[float, str]:
+        ks = [coords[a][index[a]] for a in range(1, len(dims))]
+        ks = ks * n if ds.attrs.get("cross_section") else ks
+        i = index[0]
+        result = analyse(table.A0[i] + np.tensordot(np.array(ks), table.Ak[i], axes=1), table.accuracy[i])
+        return result.frequency, mode_type(result.mode, n)
+
     regions = []
     for label in range(1, count + 1):
         index = np.argwhere(labels == label)
@@ -294,17 +319,16 @@ def stable_regions(ds, l: float = 1.1, tol: float = DEFAULT_TOL) -> list[Region]
             continue
         centre = index.mean(axis=0)
         nearest = index[np.argmin(np.sum((index - centre) ** 2, axis=1))]
-        coords = {d: ds[d].values for d in dims}
-        point = {d: float(coords[d][i]) for d, i in zip(dims, nearest, strict=True)}
-        extent = {d: (float(coords[d][index[:, a].min()]), float(coords[d][index[:, a].max()]))
-                  for a, d in enumerate(dims)}
-        n = int(ds.attrs["links"]) - 1
-        ks = [point[d] for d in dims[1:]]
-        if ds.attrs.get("cross_section"):
-            ks = ks * n
-        data = coast_data(point["b"], l, n + 1, tol=tol)
-        result = analyse(jacobian(data, ks), data.accuracy)
-        regions.append(Region(label, len(index), extent, point, result.frequency, mode_type(result.mode, n)))
+        point = {d: float(c[i]) for d, c, i in zip(dims, coords, nearest, strict=True)}
+        extent = {d: (float(c[index[:, a].min()]), float(c[index[:, a].max()]))
+                  for a, (d, c) in enumerate(zip(dims, coords, strict=True))}
+        frequency, kind = dominant(nearest)
+        sample = index[rng.choice(len(index), size=min(CENSUS, len(index)), replace=False)]
+        census: dict[str, int] = {}
+        for idx in sample:
+            t = dominant(idx)[1]
+            census[t] = census.get(t, 0) + 1
+        regions.append(Region(label, len(index), extent, point, frequency, kind, census))
     return sorted(regions, key=lambda r: -r.size)
 
 
