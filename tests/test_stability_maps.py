@@ -8,13 +8,13 @@ from swimmer import cli
 from swimmer.linear import analyse, coast_data, jacobian
 from swimmer.maps import (
     bluff_threshold,
+    boundaries,
     fluid_table,
     parse_range,
     q_coefficients,
     stability_map,
     stable_from_q,
     stable_regions,
-    two_link_boundaries,
 )
 
 B_COARSE = parse_range("0.01:1:0.03", "b")
@@ -30,9 +30,9 @@ def test_polynomial_verdict_agrees_with_eigenvalues_away_from_boundaries(two_lin
     checked = 0
     for i, b in enumerate(B_COARSE):
         data = coast_data(b, 1.1, 2)
-        boundaries = two_link_boundaries(b)
+        edges = boundaries(b, 2)
         for j, k in enumerate(K_COARSE):
-            if boundaries.size and np.min(np.abs(boundaries - k)) < 1e-6:
+            if edges.size and np.min(np.abs(edges - k)) < 1e-6:
                 continue
             result = analyse(jacobian(data, [k]), data.accuracy)
             assert bool(two_link_map.stable.values[i, j]) == result.stable, (b, k)
@@ -73,10 +73,22 @@ def test_cross_section_is_the_diagonal_of_the_volume():
 def test_two_link_boundaries_are_exact_to_1e_6(b):
     table = fluid_table(np.array([b]), 1.1, 2)
     flips = 0
-    for k in two_link_boundaries(b):
+    for k in boundaries(b, 2):
         below, above = (stable_from_q(q_coefficients(table.corners[0], [np.array([k + d])]))[0] for d in (-1e-6, 1e-6))
         flips += below != above
     assert flips == 2  # the stable interval's two ends
+
+
+@pytest.mark.parametrize("b", [0.1, 0.4])
+def test_cross_section_boundaries_are_exact_to_1e_6(b):
+    k = parse_range("0:2:0.001", "k")
+    grid = stability_map(np.array([b]), [k], cross_section=True).stable.values[0]
+    edges = boundaries(b, 3)
+    flips = 0
+    for edge in edges[edges <= 2.0]:
+        pair = stability_map(np.array([b]), [np.array([edge - 1e-6, edge + 1e-6])], cross_section=True)
+        flips += bool(pair.stable.values[0, 0] != pair.stable.values[0, 1])
+    assert flips == np.count_nonzero(np.diff(grid.astype(int)))  # every change on the grid is at a root
 
 
 def test_regions_of_the_two_link_map(two_link_map):

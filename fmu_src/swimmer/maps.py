@@ -238,16 +238,35 @@ def eigen_verdict(b: float, k, l: float = 1.1, tol: float = DEFAULT_TOL) -> bool
     return analyse(jacobian(data, k), data.accuracy).stable
 
 
-def two_link_boundaries(b: float, l: float = 1.1, tol: float = DEFAULT_TOL) -> np.ndarray:
-    """The values of ``k >= 0`` where the two-link verdict can change at this ``b``: roots of ``a_1``, ``a_2``
-    (affine in ``k``) and of ``a_1^2 - 4 a_2`` (quadratic), in closed form, sorted."""
-    table = fluid_table(np.array([b]), l, 2, "bie", tol)
-    lo, hi = table.corners[0]  # k = 0 and k = 1
-    slope = hi - lo  # a_j(k) = lo_j + k slope_j
-    roots = [-lo[j] / slope[j] for j in (0, 1) if slope[j] != 0]
-    quad = np.array([slope[0] ** 2, 2 * lo[0] * slope[0] - 4 * slope[1], lo[0] ** 2 - 4 * lo[1]])
-    roots += [r.real for r in np.roots(quad) if abs(r.imag) < 1e-12]
-    return np.sort([r for r in roots if r >= 0])
+def boundaries(b: float, n_links: int, l: float = 1.1, tol: float = DEFAULT_TOL) -> np.ndarray:
+    """The ``k >= 0`` where the verdict can change at this ``b``, as roots of polynomials in ``k``, sorted.
+
+    Two links: ``a_1, a_2`` are affine in ``k`` and ``a_1^2 - 4 a_2`` quadratic. Three links with
+    ``k_1 = k_2 = k`` (the cross-section): the ``a_j`` are quadratic in ``k`` and the cubic's
+    discriminant has degree at most 8. The verdict changes only at these roots (``numpy`` root finding).
+    """
+    from numpy.polynomial import Polynomial as P
+
+    corners = fluid_table(np.array([b]), l, n_links, "bie", tol).corners[0]
+    n = n_links - 1
+    coef = [P([0.0]) for _ in range(n + 1)]
+    for c, corner in enumerate(itertools.product((0, 1), repeat=n)):
+        ones = sum(corner)
+        weight = P([0.0, 1.0]) ** ones * P([1.0, -1.0]) ** (n - ones)
+        coef = [coef[j] + weight * corners[c, j] for j in range(n + 1)]
+    if n == 1:
+        conditions = [coef[0], coef[1], coef[0] ** 2 - 4 * coef[1]]
+    elif n == 2:
+        a1, a2, a3 = coef
+        conditions = [a1, a2, a3, 18 * a1 * a2 * a3 - 4 * a1**3 * a3 + a1**2 * a2**2 - 4 * a2**3 - 27 * a3**2]
+    else:
+        raise ValueError(f"boundaries support 2 and 3 links, got {n_links}")
+    roots = []
+    for poly in conditions:
+        poly = poly.trim(tol=0.0)
+        if poly.degree() > 0:
+            roots += [r.real for r in poly.roots() if abs(r.imag) < 1e-9 * max(1.0, abs(r))]
+    return np.sort(np.unique([r for r in roots if r >= 0]))
 
 
 @dataclass(frozen=True)
