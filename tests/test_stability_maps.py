@@ -131,6 +131,7 @@ def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
     assert set(ds.data_vars) == {"stable", "max_real"} and list(ds.stable.dims) == ["b", "k"]
     assert ds.stable.shape == (10, 101) and "regions" in ds.attrs
     assert out.with_suffix(".png").stat().st_size > 5000
+    assert (tmp_path / "map_R1_mode.png").stat().st_size > 5000
     assert "stable region" in capsys.readouterr().out
 
 

@@ -312,8 +312,8 @@ def _add_map(subparsers) -> None:
     p.add_argument("--l", type=float, default=1.1, help="centre-to-hinge distance, > 1 (default: %(default)g)")
     p.add_argument("--out", required=True, metavar="PATH", help="NetCDF file to write (required)")
     p.add_argument("--png", metavar="PATH", default=None,
-                   help="figure to write (default: the NetCDF path with .png; three-link volumes: the b-k1 "
-                        "slice at k2 = k1 is not drawn, use --cross-section)")
+                   help="figure to write (default: the NetCDF path with .png; a three-link volume is not drawn, "
+                        "its cross-section is); the dominant mode of each region goes to OUT_R<label>_mode.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_map)
 
@@ -339,6 +339,14 @@ def cmd_map(args: argparse.Namespace) -> int:
     ds.to_netcdf(args.out, engine="scipy")
     if len(ds["stable"].dims) == 2:
         maps.plot_map(ds, regions, args.png or str(Path(args.out).with_suffix(".png")))
+    for r in regions:  # the dominant mode at each region's representative point
+        ks = [v for d, v in r.point.items() if d != "b"]
+        ks = ks * (n_links - 1) if args.cross_section else ks
+        data = linear.coast_data(r.point["b"], args.l, n_links)
+        mode = linear.analyse(linear.jacobian(data, ks), data.accuracy)
+        path = Path(args.out).with_name(f"{Path(args.out).stem}_R{r.label}_mode.png")
+        plots.plot_mode(data.b, data.l, mode.mode, mode.frequency, path,
+                        title=f"R{r.label} at b={r.point['b']:.3g}, k={', '.join(f'{v:.3g}' for v in ks)}")
     points = ds["stable"].size
     print(f"{points} points, {int(ds['stable'].sum())} stable, {len(regions)} stable region(s)")
     for r in regions:
