@@ -143,3 +143,9 @@ def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
 def test_map_command_bad_input(argv, message, tmp_path, capsys):
     assert cli.main(["map", *argv, "--out", str(tmp_path / "m.nc"), "--no-progress"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_bluff_threshold_of_the_three_link_cross_section():
+    k = parse_range("0:2:0.05", "k")
+    b_star = bluff_threshold([k], 2.5, 2.6, cross_section=True)
+    assert b_star == pytest.approx(2.53583, abs=2e-4)  # the onset is at k = 2, on both grids (README)

@@ -333,7 +333,11 @@ def cmd_map(args: argparse.Namespace) -> int:
     ds = maps.stability_map(b, ks, args.l, progress=not args.no_progress, cross_section=args.cross_section)
     regions = maps.stable_regions(ds)
     ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
-    threshold = _bluff(ds, ks, args.l)
+    try:
+        threshold = _bluff(ds, ks, args.l, args.cross_section)
+    except ValueError as err:  # report it, but keep the map
+        print(f"{PROG}: warning: bluff threshold not found: {err}", file=sys.stderr)
+        threshold = None
     if threshold is not None:
         ds.attrs["bluff_threshold_b"] = threshold
     ds.to_netcdf(args.out, engine="scipy")
@@ -359,7 +363,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _bluff(ds, ks, l: float):
+def _bluff(ds, ks, l: float, cross_section: bool):
     """The bluff threshold when the grid has ``b > 1`` columns with and without stable points, else ``None``."""
     b = ds["b"].values
     any_stable = ds["stable"].values.reshape(len(b), -1).any(axis=1)
@@ -369,7 +373,7 @@ def _bluff(ds, ks, l: float):
     first = int(np.argmax(bluff & any_stable))
     if first == 0 or any_stable[first - 1] or b[first - 1] < 1.0:
         return None
-    return maps.bluff_threshold(ks, float(b[first - 1]), float(b[first]), l)
+    return maps.bluff_threshold(ks, float(b[first - 1]), float(b[first]), l, cross_section=cross_section)
 
 
 def _add_simulate(subparsers) -> None:

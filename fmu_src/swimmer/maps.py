@@ -352,16 +352,18 @@ def stable_regions(ds) -> list[Region]:
 
 
 def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = 1.1, xtol: float = 1e-4,
-                    tol: float = DEFAULT_TOL) -> float:
+                    tol: float = DEFAULT_TOL, cross_section: bool = False) -> float:
     """The ``b`` in ``[lo, hi]`` above which some ``k`` on the grid ``ks`` is stable, by bisection to ``xtol``.
 
-    Requires no stable point at ``lo`` and some at ``hi``.
+    Requires no stable point at ``lo`` and some at ``hi``. ``cross_section``: three links with
+    ``k1 = k2`` on the single grid ``ks[0]``.
     """
-    n = len(ks)
+    n = 2 if cross_section else len(ks)
 
     def any_stable(b: float) -> bool:
-        table = fluid_table(np.array([b]), l, n + 1, "bie", tol)
-        return bool(stable_from_q(q_coefficients(table.corners[0], ks)).any())
+        corners = fluid_table(np.array([b]), l, n + 1, "bie", tol).corners[0]
+        a = _diagonal_coefficients(corners, ks[0], n) if cross_section else q_coefficients(corners, ks)
+        return bool(stable_from_q(a).any())
 
     if any_stable(lo) or not any_stable(hi):
         raise ValueError(f"no bluff threshold in [{lo:g}, {hi:g}]: need no stable k at b={lo:g} and some at b={hi:g}")
