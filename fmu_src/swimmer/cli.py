@@ -18,6 +18,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -315,6 +316,8 @@ def _add_map(subparsers) -> None:
                    help="figure to write (default: the NetCDF path with .png; a three-link volume is not drawn, "
                         "its cross-section is); the dominant mode of each region goes to OUT_R<label>_mode.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help="processes for the fluid solves, one b each (default: all cores, %(default)s)")
     p.set_defaults(func=cmd_map)
 
 
@@ -330,7 +333,10 @@ def cmd_map(args: argparse.Namespace) -> int:
     if b.min() <= 0 or k.min() < 0:
         raise ValueError("--b must be > 0 and --k >= 0 throughout the range")
     ks = [k] if n_links == 2 or args.cross_section else [k, k]
-    ds = maps.stability_map(b, ks, args.l, progress=not args.no_progress, cross_section=args.cross_section)
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    ds = maps.stability_map(b, ks, args.l, progress=not args.no_progress, cross_section=args.cross_section,
+                            workers=args.workers)
     regions = maps.stable_regions(ds)
     ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
     try:

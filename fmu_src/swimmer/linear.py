@@ -92,7 +92,8 @@ def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float
     half = min(LOCAL_HALF_WIDTH, 0.25 * contact_free_half_width(b, l, n))
     directions = [np.eye(n)[i] for i in range(n)]
     directions += [np.eye(n)[i] + np.eye(n)[j] for i in range(n) for j in range(i + 1, n)]
-    nodes = max(choose_nodes(b, l, half * d, 1e-2 * tol)[0] for d in directions)  # derivatives amplify errors
+    # nodes for the most bent shape of the fits (the last direction); derivatives amplify errors: 1e-2 tol
+    nodes = choose_nodes(b, l, half * directions[-1], 1e-2 * tol)[0]
     best = None
     for degree in FIT_DEGREES:
         fits = [_directional_fit(b, l, half, d, nodes, degree) for d in directions]

@@ -18,7 +18,9 @@ import hashlib
 import itertools
 import logging
 import math
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from multiprocessing import get_context
 
 import numpy as np
 
@@ -85,8 +87,12 @@ class FluidTable:
 
 
 def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL,
-                progress: bool = False) -> FluidTable:
-    """The characteristic-polynomial data for each ``b`` (one fluid solve set per ``b``, cached on disk)."""
+                progress: bool = False, workers: int = 1) -> FluidTable:
+    """The characteristic-polynomial data for each ``b`` (one fluid solve set per ``b``, cached on disk).
+
+    ``workers > 1`` computes the values of ``b`` in that many spawned processes (they are
+    independent); a script that asks for it needs the usual ``if __name__ == "__main__":`` guard.
+    """
     b_values = np.asarray(b_values, dtype=float)
     for b in b_values:
         check_chain(b, l, n_links)
@@ -99,21 +105,35 @@ def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie
     A0s, Aks = np.empty((len(b_values), size, size)), np.empty((len(b_values), n, size, size))
     accuracy = np.empty(len(b_values))
     corners = np.empty((len(b_values), 2**n, n + 1))
-    iterator = b_values
-    if progress:
-        from tqdm import tqdm
+    jobs = [(float(b), l, n_links, method, tol) for b in b_values]
+    workers = max(1, min(int(workers), len(jobs)))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) if workers > 1 else None
+    try:
+        rows = pool.map(_fluid_row, jobs) if pool else map(_fluid_row, jobs)
+        if progress:
+            from tqdm import tqdm
 
-        iterator = tqdm(b_values, desc=f"fluid solves ({n_links} links)", unit="b")
-    for i, b in enumerate(iterator):
-        data = coast_data(b, l, n_links, method, tol)
-        A0s[i], Aks[i] = jacobian_parts(data)
-        accuracy[i] = data.accuracy
-        for c, corner in enumerate(itertools.product((0.0, 1.0), repeat=n)):
-            corners[i, c] = _q_from_matrix(A0s[i] + np.tensordot(np.array(corner), Aks[i], axes=1))
+            rows = tqdm(rows, total=len(jobs), desc=f"fluid solves ({n_links} links)", unit="b")
+        for i, row in enumerate(rows):
+            A0s[i], Aks[i], accuracy[i], corners[i] = row
+    finally:
+        if pool:
+            pool.shutdown()
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(path, A0=A0s, Ak=Aks, accuracy=accuracy, corners=corners)
     return FluidTable(b_values, l, n, A0s, Aks, accuracy, corners)
+
+
+def _fluid_row(job):
+    """``(A0, Ak, accuracy, corner coefficients)`` for one ``b`` (run in a worker process)."""
+    b, l, n_links, method, tol = job
+    n = n_links - 1
+    data = coast_data(b, l, n_links, method, tol)
+    A0, Ak = jacobian_parts(data)
+    corners = np.stack([_q_from_matrix(A0 + np.tensordot(np.array(corner), Ak, axes=1))
+                        for corner in itertools.product((0.0, 1.0), repeat=n)])
+    return A0, Ak, data.accuracy, corners
 
 
 def _cache_path(b_values, l, n_links, method, tol):
@@ -161,41 +181,55 @@ def stable_from_q(a: np.ndarray) -> np.ndarray:
     raise ValueError(f"maps support 2 and 3 links, got a polynomial of degree {a.shape[-1]}")
 
 
-def _roots(a: np.ndarray) -> np.ndarray:
-    """Roots of the monic quadratic or cubic with coefficients ``a`` (last axis), in closed form (complex)."""
-    a = a.astype(complex)
-    if a.shape[-1] == 2:
-        root = np.sqrt(a[..., 0] ** 2 - 4 * a[..., 1])
-        return np.stack(((-a[..., 0] + root) / 2, (-a[..., 0] - root) / 2), axis=-1)
-    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
-    p = a2 - a1**2 / 3
-    q = 2 * a1**3 / 27 - a1 * a2 / 3 + a3
-    root = np.sqrt(q**2 / 4 + p**3 / 27)
-    w = -q / 2 + root
-    w = np.where(np.abs(w) < np.abs(-q / 2 - root), -q / 2 - root, w)  # the larger, for accuracy
-    u = w ** (1 / 3)
-    omega = np.exp(2j * np.pi / 3)
-    out = []
-    for j in range(3):
-        uj = u * omega**j
-        tj = np.where(np.abs(uj) > 0, uj - p / (3 * np.where(np.abs(uj) > 0, uj, 1)), 0)
-        out.append(tj - a1 / 3)
-    return np.stack(out, axis=-1)
+def _re_sqrt(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``|Re sqrt(x + i y)|`` = ``sqrt((|z| + x) / 2)``."""
+    return np.sqrt(np.maximum(0.5 * (np.hypot(x, y) + x), 0.0))
 
 
 def max_real_part(a: np.ndarray) -> np.ndarray:
-    """``max Re lambda`` over the roots ``lambda = +-sqrt(mu)`` of ``q`` (coefficients on the last axis)."""
-    return np.abs(np.sqrt(_roots(a)).real).max(axis=-1)
+    """``max Re lambda`` over the roots ``lambda = +-sqrt(mu)`` of ``q`` (coefficients on the last axis).
+
+    Closed-form roots in real arithmetic: the quadratic formula; for the cubic, Cardano's formula
+    where it has one real root and the trigonometric form where it has three.
+    """
+    if a.shape[-1] == 2:
+        a1, a2 = a[..., 0], a[..., 1]
+        disc = a1 * a1 - 4 * a2
+        root = np.sqrt(np.abs(disc))
+        real = disc >= 0
+        re1 = np.where(real, _re_sqrt(0.5 * (-a1 + root), 0.0), _re_sqrt(-0.5 * a1, 0.5 * root))
+        re2 = np.where(real, _re_sqrt(0.5 * (-a1 - root), 0.0), re1)
+        return np.maximum(re1, re2)
+    if a.shape[-1] != 3:
+        raise ValueError(f"maps support 2 and 3 links, got a polynomial of degree {a.shape[-1]}")
+    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
+    shift = a1 / 3
+    p = a2 - a1 * shift
+    q = 2 * shift**3 - a2 * shift + a3
+    delta = (q / 2) ** 2 + (p / 3) ** 3
+    one_real = delta > 0
+    # one real root and a complex pair (Cardano)
+    root = np.sqrt(np.where(one_real, delta, 0.0))
+    u, v = np.cbrt(-q / 2 + root), np.cbrt(-q / 2 - root)
+    t_real, t_re, t_im = u + v, -(u + v) / 2, np.sqrt(3.0) / 2 * (u - v)
+    cardano = np.maximum(_re_sqrt(t_real - shift, 0.0), _re_sqrt(t_re - shift, t_im))
+    # three real roots (trigonometric form; p <= 0 there)
+    m = 2 * np.sqrt(np.maximum(-p / 3, 0.0))
+    safe = np.where(m > 0, m, 1.0)
+    angle = np.arccos(np.clip(np.where(m > 0, -4 * q / safe**3, 0.0), -1.0, 1.0)) / 3
+    trig = np.max([_re_sqrt(m * np.cos(angle - 2 * np.pi * j / 3) - shift, 0.0) for j in range(3)], axis=0)
+    return np.where(one_real, cardano, trig)
 
 
 def stability_map(b_values: np.ndarray, ks: list[np.ndarray], l: float = 1.1, method: str = "bie",
                   tol: float = DEFAULT_TOL, progress: bool = False, with_max_real: bool = True,
-                  cross_section: bool = False):
+                  cross_section: bool = False, workers: int = 1):
     """The stability map over ``b x k_1 x .. x k_n`` as an ``xarray.Dataset``.
 
     Variables: ``stable`` (bool) and ``max_real`` (``max Re lambda``), on coordinates ``b`` and
     ``k`` (two links) or ``k1, k2`` (three links). With ``cross_section`` (three links, one ``k``
-    array given), all hinges share the stiffness: coordinates ``b`` and ``k``.
+    array given), all hinges share the stiffness: coordinates ``b`` and ``k``. ``workers``: see
+    ``fluid_table``.
     """
     import xarray as xr
 
@@ -207,7 +241,7 @@ def stability_map(b_values: np.ndarray, ks: list[np.ndarray], l: float = 1.1, me
         raise ValueError(f"the grid has {size} points; at most {MAX_POINTS} are allowed")
     if size == 0:
         raise ValueError("the grid is empty")
-    table = fluid_table(b_values, l, n + 1, method, tol, progress)
+    table = fluid_table(b_values, l, n + 1, method, tol, progress, workers)
     shape = (len(b_values),) + tuple(len(k) for k in ks)
     stable = np.empty(shape, dtype=bool)
     max_real = np.full(shape, np.nan)
