@@ -135,6 +135,14 @@ def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
     assert "stable region" in capsys.readouterr().out
 
 
+def test_map_command_takes_the_panel_method(tmp_path, capsys):
+    out = tmp_path / "panels.nc"
+    assert cli.main(["map", "--links", "2", "--b", "0.1:0.2:0.1", "--k", "0:1:0.01", "--added-mass", "panels:64",
+                     "--out", str(out), "--no-progress", "--workers", "1"]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds.attrs["added_mass"] == "panels:64" and ds.stable.values.any()
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--links", "4", "--b", "0.1", "--k", "0:1:0.1"], "2 or 3"),
     (["--links", "2", "--b", "0.5:0.1:0.1", "--k", "0:1:0.1"], "reversed"),

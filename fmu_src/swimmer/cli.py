@@ -311,6 +311,7 @@ def _add_map(subparsers) -> None:
                    help="stiffnesses, >= 0; for three links the same range for k1 and k2 (required)")
     p.add_argument("--cross-section", action="store_true", help="three links: only k1 = k2 = k")
     p.add_argument("--l", type=float, default=1.1, help="centre-to-hinge distance, > 1 (default: %(default)g)")
+    _add_added_mass_option(p)
     p.add_argument("--out", required=True, metavar="PATH", help="NetCDF file to write (required)")
     p.add_argument("--png", metavar="PATH", default=None,
                    help="figure to write (default: the NetCDF path with .png; a three-link volume is not drawn, "
@@ -335,7 +336,8 @@ def cmd_map(args: argparse.Namespace) -> int:
     ks = [k] if n_links == 2 or args.cross_section else [k, k]
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    ds = maps.stability_map(b, ks, args.l, progress=not args.no_progress, cross_section=args.cross_section,
+    method = str(Method.parse(args.added_mass))
+    ds = maps.stability_map(b, ks, args.l, method, progress=not args.no_progress, cross_section=args.cross_section,
                             workers=args.workers)
     regions = maps.stable_regions(ds)
     ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
@@ -352,7 +354,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     for r in regions:  # the dominant mode at each region's representative point
         ks = [v for d, v in r.point.items() if d != "b"]
         ks = ks * (n_links - 1) if args.cross_section else ks
-        data = linear.coast_data(r.point["b"], args.l, n_links)
+        data = linear.coast_data(r.point["b"], args.l, n_links, method)
         mode = linear.analyse(linear.jacobian(data, ks), data.accuracy)
         path = Path(args.out).with_name(f"{Path(args.out).stem}_R{r.label}_mode.png")
         plots.plot_mode(data.b, data.l, mode.mode, mode.frequency, path,
@@ -379,7 +381,8 @@ def _bluff(ds, ks, l: float, cross_section: bool):
     first = int(np.argmax(bluff & any_stable))
     if first == 0 or any_stable[first - 1] or b[first - 1] < 1.0:
         return None
-    return maps.bluff_threshold(ks, float(b[first - 1]), float(b[first]), l, cross_section=cross_section)
+    return maps.bluff_threshold(ks, float(b[first - 1]), float(b[first]), l, cross_section=cross_section,
+                                method=ds.attrs["added_mass"])
 
 
 def _add_simulate(subparsers) -> None:

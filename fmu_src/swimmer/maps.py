@@ -386,7 +386,7 @@ def stable_regions(ds) -> list[Region]:
 
 
 def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = 1.1, xtol: float = 1e-4,
-                    tol: float = DEFAULT_TOL, cross_section: bool = False) -> float:
+                    tol: float = DEFAULT_TOL, cross_section: bool = False, method: str = "bie") -> float:
     """The ``b`` in ``[lo, hi]`` above which some ``k`` on the grid ``ks`` is stable, by bisection to ``xtol``.
 
     Requires no stable point at ``lo`` and some at ``hi``. ``cross_section``: three links with
@@ -395,7 +395,7 @@ def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = 1.1, 
     n = 2 if cross_section else len(ks)
 
     def any_stable(b: float) -> bool:
-        corners = fluid_table(np.array([b]), l, n + 1, "bie", tol).corners[0]
+        corners = fluid_table(np.array([b]), l, n + 1, method, tol).corners[0]
         a = _diagonal_coefficients(corners, ks[0], n) if cross_section else q_coefficients(corners, ks)
         return bool(stable_from_q(a).any())
 
