@@ -135,6 +135,14 @@ def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
     assert "stable region" in capsys.readouterr().out
 
 
+def test_map_command_draws_a_three_link_volume(tmp_path, capsys):
+    out = tmp_path / "vol.nc"
+    assert cli.main(["map", "--links", "3", "--b", "0.1:0.4:0.1", "--k", "0:2:0.05", "--out", str(out),
+                     "--no-progress", "--workers", "1"]) == 0
+    assert xr.open_dataset(out, engine="scipy").stable.dims == ("b", "k1", "k2")
+    assert out.with_suffix(".png").stat().st_size > 5000
+
+
 def test_map_command_takes_the_panel_method(tmp_path, capsys):
     out = tmp_path / "panels.nc"
     assert cli.main(["map", "--links", "2", "--b", "0.1:0.2:0.1", "--k", "0:1:0.01", "--added-mass", "panels:64",
@@ -157,3 +165,14 @@ def test_bluff_threshold_of_the_three_link_cross_section():
     k = parse_range("0:2:0.05", "k")
     b_star = bluff_threshold([k], 2.5, 2.6, cross_section=True)
     assert b_star == pytest.approx(2.53583, abs=2e-4)  # the onset is at k = 2, on both grids (README)
+
+
+def test_three_link_map_is_symmetric_under_swapping_the_hinges():
+    """Numbering the links from the other end swaps k1 and k2 and reverses the coast (a time reversal),
+    which changes no stability result: the volume is symmetric about k1 = k2."""
+    k = parse_range("0:2:0.02", "k")
+    ds = stability_map(np.array([0.05, 0.3, 0.6]), [k, k])
+    stable = ds.stable.values
+    assert stable.any()
+    assert np.array_equal(stable, np.swapaxes(stable, 1, 2))
+    assert np.allclose(ds.max_real.values, np.swapaxes(ds.max_real.values, 1, 2), atol=1e-9)

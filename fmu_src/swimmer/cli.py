@@ -314,8 +314,9 @@ def _add_map(subparsers) -> None:
     _add_added_mass_option(p)
     p.add_argument("--out", required=True, metavar="PATH", help="NetCDF file to write (required)")
     p.add_argument("--png", metavar="PATH", default=None,
-                   help="figure to write (default: the NetCDF path with .png; a three-link volume is not drawn, "
-                        "its cross-section is); the dominant mode of each region goes to OUT_R<label>_mode.png")
+                   help="figure to write (default: the NetCDF path with .png; a three-link volume is drawn as "
+                        "(k1, k2) slices at four values of b); each region's dominant mode goes to "
+                        "OUT_R<label>_mode.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
                    help="processes for the fluid solves, one b each (default: all cores, %(default)s)")
@@ -349,8 +350,11 @@ def cmd_map(args: argparse.Namespace) -> int:
     if threshold is not None:
         ds.attrs["bluff_threshold_b"] = threshold
     ds.to_netcdf(args.out, engine="scipy")
+    figure = args.png or str(Path(args.out).with_suffix(".png"))
     if len(ds["stable"].dims) == 2:
-        maps.plot_map(ds, regions, args.png or str(Path(args.out).with_suffix(".png")))
+        maps.plot_map(ds, regions, figure)
+    else:
+        maps.plot_volume(ds, figure)
     for r in regions:  # the dominant mode at each region's representative point
         ks = [v for d, v in r.point.items() if d != "b"]
         ks = ks * (n_links - 1) if args.cross_section else ks

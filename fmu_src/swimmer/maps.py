@@ -429,3 +429,26 @@ def plot_map(ds, regions: list[Region], path) -> None:
     ax.set_title(f"{ds.attrs['links']} links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
     fig.savefig(path, dpi=120)
     fig.clear()
+
+
+def plot_volume(ds, path, slices: int = 4) -> None:
+    """PNG of a three-link volume: the ``(k1, k2)`` plane at ``slices`` values of ``b`` spread over the grid."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    b = ds["b"].values
+    picks = np.unique(np.linspace(0, len(b) - 1, slices).round().astype(int))
+    fig = Figure(figsize=(3.2 * len(picks), 3.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(1, len(picks), sharey=True))
+    k1, k2 = ds["k1"].values, ds["k2"].values
+    for ax, i in zip(axes, picks, strict=True):
+        ax.pcolormesh(k1, k2, ds["stable"].values[i].T.astype(float), cmap="Greys", vmin=0, vmax=1.6,
+                      shading="nearest")
+        ax.set_title(f"b = {b[i]:.3g}", fontsize="small")
+        ax.set_xlabel(r"$k_1$")
+        ax.set_aspect("equal")
+    axes[0].set_ylabel(r"$k_2$")
+    fig.suptitle(f"3 links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
+    fig.savefig(path, dpi=120)
+    fig.clear()
