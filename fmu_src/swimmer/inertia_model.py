@@ -317,7 +317,11 @@ class ChebyshevInertia:
         return GeneralisedMass(out[:, 0], out[:, 1], out[:, 2:])
 
     def hessian(self, theta: np.ndarray) -> np.ndarray:
-        """Second shape derivatives ``d^2 M / dtheta_i dtheta_j``, shape ``(n, n, n+3, n+3)`` (for linearisation)."""
+        """Second shape derivatives ``d^2 M / dtheta_i dtheta_j`` of the interpolant, shape ``(n, n, n+3, n+3)``.
+
+        Accurate to about 1e-8 (scaled) at the box's centre; ``linear.coast_data`` uses dedicated
+        directional fits for the linearisation instead, which are more accurate.
+        """
         x = self._check_range(theta)
         total = self._coef[..., 0, :, :] + self._coef[..., 1, :, :]
         size, n = self.n + 3, self.n

@@ -35,6 +35,7 @@ LOCAL_HALF_WIDTH = 0.1  #: half-width (rad) of the local fits for the derivative
 FIT_DEGREES = (16, 32, 64)  #: degrees of the directional fits tried (each checked against half of it)
 ACCURACY_MARGIN = 10.0  #: the Jacobian's entries are trusted to ACCURACY_MARGIN * accuracy (relative to |A|)
 WORST_ACCURACY = 1e-7  #: fluid data estimated worse than this is refused
+DIFFERENCE_ACCURACY = 1e-8  #: what 4th-order differences with h = 1e-2 give (the bie:Q and panels:P paths)
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,8 @@ def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float
     if method != "bie":
         model = inertia_model(b, l, n_links, method, tol, None, False)
         value = model.evaluate(np.zeros(n))
-        return CoastData(b, l, n, value.matrix, value.d_matrix[:, :, 0], _hessian_uu(model, n, h=1e-2), tol)
+        hess = _hessian_uu(model, n, h=1e-2)
+        return CoastData(b, l, n, value.matrix, value.d_matrix[:, :, 0], hess, max(tol, DIFFERENCE_ACCURACY))
     half = min(LOCAL_HALF_WIDTH, 0.25 * contact_free_half_width(b, l, n))
     directions = [np.eye(n)[i] for i in range(n)]
     directions += [np.eye(n)[i] + np.eye(n)[j] for i in range(n) for j in range(i + 1, n)]

@@ -26,7 +26,7 @@ import numpy as np
 
 from .added_mass import DEFAULT_TOL
 from .inertia_model import cache_dir
-from .linear import analyse, coast_data, jacobian, jacobian_parts
+from .linear import analyse, coast_data, jacobian_parts
 from .params import check_chain
 
 LOG = logging.getLogger(__name__)
@@ -263,13 +263,6 @@ def stability_map(b_values: np.ndarray, ks: list[np.ndarray], l: float = 1.1, me
                "description": "linear stability of the coast motion eta_e = (1, 0, .., 0); "
                               "verdict from the characteristic polynomial in lambda^2"},
     )
-
-
-def eigen_verdict(b: float, k, l: float = 1.1, tol: float = DEFAULT_TOL) -> bool:
-    """The eigenvalue verdict at one point (for checks): ``linear.analyse`` of ``A(k)``."""
-    k = np.atleast_1d(np.asarray(k, dtype=float))
-    data = coast_data(b, l, k.size + 1, tol=tol)
-    return analyse(jacobian(data, k), data.accuracy).stable
 
 
 def boundaries(b: float, n_links: int, l: float = 1.1, tol: float = DEFAULT_TOL) -> np.ndarray:
