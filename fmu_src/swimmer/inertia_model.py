@@ -94,7 +94,7 @@ def _scaled_error(predicted: np.ndarray, exact: np.ndarray) -> float:
     return float(np.max(np.abs(predicted - exact) / np.sqrt(np.outer(d, d))))
 
 
-def _coefficients(values: np.ndarray, n_dims: int) -> np.ndarray:
+def chebyshev_coefficients(values: np.ndarray, n_dims: int) -> np.ndarray:
     """Chebyshev coefficients of the interpolant of ``values`` on the tensor grid of second-kind points (DCT-I)."""
     coef = values
     for axis in range(n_dims):
@@ -203,7 +203,7 @@ class ChebyshevInertia:
                     f"tol={self.tol:g} (error {history[-1][1]:.2e} at degree {history[-1][0]}); "
                     "use a smaller theta half-width or the direct model"
                 )
-            coef = _coefficients(self._grid_values(degree), n)
+            coef = chebyshev_coefficients(self._grid_values(degree), n)
             predicted = _series_at(coef, checks, n)
             error = max(_scaled_error(p, e) for p, e in zip(predicted, exact, strict=True))
             history.append((degree, error))
@@ -360,7 +360,7 @@ class DirectInertia:
     def evaluate_many(self, thetas: np.ndarray) -> GeneralisedMass:
         """``evaluate`` for each row of ``thetas`` (samples, n); each field gains a leading axis."""
         results = [self.evaluate(theta) for theta in np.asarray(thetas, dtype=float).reshape(-1, self.n)]
-        return GeneralisedMass(*(np.stack([getattr(r, f) for r in results]) for f in ("body", "fluid", "d_matrix")))
+        return GeneralisedMass.stack(results)
 
 
 class RigidInertia:
@@ -408,7 +408,7 @@ class HybridInertia:
         if inside.all():
             return self.surrogate.evaluate_many(thetas)
         parts = [self.evaluate(theta) for theta in thetas]
-        return GeneralisedMass(*(np.stack([getattr(p, f) for p in parts]) for f in ("body", "fluid", "d_matrix")))
+        return GeneralisedMass.stack(parts)
 
 
 @lru_cache(maxsize=16)

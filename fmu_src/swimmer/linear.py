@@ -23,10 +23,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.polynomial import chebyshev
 from scipy.linalg import expm
 
-from .added_mass import DEFAULT_TOL, choose_nodes
-from .inertia_model import contact_free_half_width, inertia_model
+from .added_mass import DEFAULT_TOL, Method, added_mass, choose_nodes
+from .inertia_model import chebyshev_coefficients, contact_free_half_width, inertia_model
+from .mass_matrix import generalised_parts
 from .params import check_chain, check_stiffness
 
 LOG = logging.getLogger(__name__)
@@ -97,8 +99,10 @@ def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float
     # nodes for the most bent shape of the fits (the last direction); derivatives amplify errors: 1e-2 tol
     nodes = choose_nodes(b, l, half * directions[-1], 1e-2 * tol)[0]
     best = None
+    solved = [{} for _ in directions]
     for degree in FIT_DEGREES:
-        fits = [_directional_fit(b, l, half, d, nodes, degree) for d in directions]
+        fits = [_directional_fit(b, l, half, d, nodes, degree, memo)
+                for d, memo in zip(directions, solved, strict=True)]
         estimates = [_derivatives(fits, n, which) for which in (0, 1)]  # (coarse, fine)
         M = fits[0][1][0]
         scale = np.sqrt(np.diag(M))
@@ -127,29 +131,29 @@ def _derivatives(fits, n: int, which: int) -> tuple[np.ndarray, np.ndarray]:
     return first, hess
 
 
-def _directional_fit(b: float, l: float, half: float, direction: np.ndarray, nodes: int, degree: int):
-    """``[(M, dM/dt, d2M/dt2) at t = 0]`` for Chebyshev degrees ``degree/2`` and ``degree`` of ``t -> M(t d)``."""
-    from numpy.polynomial import chebyshev
-    from scipy.fft import dct
+def _directional_fit(b: float, l: float, half: float, direction: np.ndarray, nodes: int, degree: int,
+                     solved: dict) -> list:
+    """``[(M, dM/dt, d2M/dt2) at t = 0]`` for Chebyshev degrees ``degree/2`` and ``degree`` of ``t -> M(t d)``.
 
-    from .added_mass import Method, added_mass
-    from .mass_matrix import generalised_parts
-
+    ``solved`` keeps the solves of this direction by point ``x = cos(pi i / degree)``, keyed by
+    ``i / degree`` in units of ``1 / FIT_DEGREES[-1]``: the points are nested, so a higher degree
+    reuses them.
+    """
     x = np.cos(np.pi * np.arange(degree + 1) / degree)
     size = len(direction) + 3
-    sign = np.r_[1.0, -np.ones(size - 1)]
+    mirror = np.outer(*(2 * [np.r_[1.0, -np.ones(size - 1)]]))
     values = np.empty((degree + 1, size, size))
     for i in range(degree // 2 + 1):  # x >= 0; the rest by the mirror symmetry
-        theta = half * x[i] * direction
-        body, fluid = generalised_parts(b, l, theta, added_mass(b, l, theta, Method("bie", nodes)))
-        values[i] = body + fluid
-        values[degree - i] = np.outer(sign, sign) * values[i]
+        key = i * (FIT_DEGREES[-1] // degree)
+        if key not in solved:
+            theta = half * x[i] * direction
+            body, fluid = generalised_parts(b, l, theta, added_mass(b, l, theta, Method("bie", nodes)))
+            solved[key] = body + fluid
+        values[i] = solved[key]
+        values[degree - i] = mirror * values[i]
     out = []
     for sub in (values[::2], values):  # degree/2 (every other point), then degree
-        d = len(sub) - 1
-        coef = dct(sub, type=1, axis=0) / d
-        coef[0] *= 0.5
-        coef[-1] *= 0.5
+        coef = chebyshev_coefficients(sub, 1)
         first = chebyshev.chebval(0.0, chebyshev.chebder(coef, 1)) / half
         second = chebyshev.chebval(0.0, chebyshev.chebder(coef, 2)) / half**2
         out.append((chebyshev.chebval(0.0, coef), first, second))

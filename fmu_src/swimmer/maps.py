@@ -169,16 +169,23 @@ def _diagonal_coefficients(corners: np.ndarray, k: np.ndarray, n: int) -> np.nda
     return out
 
 
+def _conditions(a) -> list:
+    """What must be ``>= 0`` for ``q`` (coefficients ``a_1 .. a_{n+1}``) to have only real roots ``<= 0``.
+
+    The coefficients themselves and the discriminant. Works on arrays and on ``numpy`` polynomials alike.
+    """
+    if len(a) == 2:
+        a1, a2 = a
+        return [a1, a2, a1 * a1 - 4 * a2]
+    if len(a) == 3:
+        a1, a2, a3 = a
+        return [a1, a2, a3, 18 * a1 * a2 * a3 - 4 * a1**3 * a3 + a1**2 * a2**2 - 4 * a2**3 - 27 * a3**2]
+    raise ValueError(f"maps support 2 and 3 links, got a polynomial of degree {len(a)}")
+
+
 def stable_from_q(a: np.ndarray) -> np.ndarray:
     """The verdict from the coefficients of ``q`` (last axis), for ``n = 1`` or ``2``."""
-    if a.shape[-1] == 2:
-        a1, a2 = a[..., 0], a[..., 1]
-        return (a1 >= 0) & (a2 >= 0) & (a1 * a1 - 4 * a2 >= 0)
-    if a.shape[-1] == 3:
-        a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
-        disc = 18 * a1 * a2 * a3 - 4 * a1**3 * a3 + a1**2 * a2**2 - 4 * a2**3 - 27 * a3**2
-        return (a1 >= 0) & (a2 >= 0) & (a3 >= 0) & (disc >= 0)
-    raise ValueError(f"maps support 2 and 3 links, got a polynomial of degree {a.shape[-1]}")
+    return np.logical_and.reduce([c >= 0 for c in _conditions(np.moveaxis(a, -1, 0))])
 
 
 def _re_sqrt(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -281,15 +288,8 @@ def boundaries(b: float, n_links: int, l: float = 1.1, tol: float = DEFAULT_TOL)
         ones = sum(corner)
         weight = P([0.0, 1.0]) ** ones * P([1.0, -1.0]) ** (n - ones)
         coef = [coef[j] + weight * corners[c, j] for j in range(n + 1)]
-    if n == 1:
-        conditions = [coef[0], coef[1], coef[0] ** 2 - 4 * coef[1]]
-    elif n == 2:
-        a1, a2, a3 = coef
-        conditions = [a1, a2, a3, 18 * a1 * a2 * a3 - 4 * a1**3 * a3 + a1**2 * a2**2 - 4 * a2**3 - 27 * a3**2]
-    else:
-        raise ValueError(f"boundaries support 2 and 3 links, got {n_links}")
     roots = []
-    for poly in conditions:
+    for poly in _conditions(coef):
         poly = poly.trim(tol=0.0)
         if poly.degree() > 0:
             roots += [r.real for r in poly.roots() if abs(r.imag) < 1e-9 * max(1.0, abs(r))]

@@ -69,6 +69,11 @@ class GeneralisedMass:
         """``M = body + fluid``, shape ``(n+3, n+3)``."""
         return self.body + self.fluid
 
+    @classmethod
+    def stack(cls, parts: list["GeneralisedMass"]) -> "GeneralisedMass":
+        """One ``GeneralisedMass`` whose fields carry a leading sample axis, from one per sample."""
+        return cls(*(np.stack([getattr(p, f) for p in parts]) for f in ("body", "fluid", "d_matrix")))
+
 
 def generalised_parts(b: float, l: float, theta: np.ndarray, added: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(R^T M_body R, R^T M_added R)``, each of shape ``(n+3, n+3)``, from ``M_added`` (3N, 3N)."""
