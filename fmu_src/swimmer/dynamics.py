@@ -68,6 +68,7 @@ class Swimmer:
     surrogate: bool | None = None
     model: object = field(init=False, repr=False)
     contact: ContactMonitor = field(init=False, repr=False)
+    _zeta_index: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         k = check_vector("k", self.k)
@@ -76,6 +77,7 @@ class Swimmer:
         self.model = inertia_model(self.b, self.l, self.n + 1, str(self.method), self.tol, self.half_width,
                                    self.surrogate)
         self.contact = ContactMonitor(self.b, self.l, self.n + 1)
+        self._zeta_index = np.r_[0:3, 3 + self.n : 3 + 2 * self.n]  # zeta = (u, v, Omega, thetadot) within y
 
     @property
     def n(self) -> int:
@@ -120,24 +122,39 @@ class Swimmer:
     def conserved(self, y: np.ndarray) -> Conserved:
         """Energy and momenta of a state ``y`` (2n+6,) or of each row of ``y`` (samples, 2n+6).
 
-        This is the one place they are computed; every caller (CSV, checks, FMU) uses it.
+        This is the one place they are computed; every caller (CSV, checks, FMU) uses it. Rows are
+        evaluated together (one batched mass-matrix evaluation) and give arrays; one state takes a
+        scalar path (the FMU's per-step outputs, where numpy's per-call overhead dominates) and
+        gives floats. Both evaluate the same expressions (they agree to rounding, ~1e-16 relative).
         """
-        rows = np.atleast_2d(y)
+        y = np.asarray(y, dtype=float)
+        if y.ndim == 1:
+            return self._conserved_one(y)
         n = self.n
-        zeta = np.concatenate((rows[:, :3], rows[:, 3 + n : 3 + 2 * n]), axis=1)
-        theta = rows[:, 3 : 3 + n]
-        x0, y0, beta = rows[:, 3 + 2 * n], rows[:, 4 + 2 * n], rows[:, 5 + 2 * n]
+        zeta = np.concatenate((y[:, :3], y[:, 3 + n : 3 + 2 * n]), axis=1)
+        theta = y[:, 3 : 3 + n]
+        x0, y0, beta = y[:, 3 + 2 * n], y[:, 4 + 2 * n], y[:, 5 + 2 * n]
         inertia = self.model.evaluate_many(theta)
         t_body = 0.5 * np.einsum("si,sij,sj->s", zeta, inertia.body, zeta)
         t_fluid = 0.5 * np.einsum("si,sij,sj->s", zeta, inertia.fluid, zeta)
         pot = 0.5 * (theta**2) @ self.k
-        g = np.einsum("sij,sj->si", inertia.body + inertia.fluid, zeta)
+        g = np.einsum("sij,sj->si", inertia.body + inertia.fluid, zeta)  # momenta in link 0's frame
         c, s = np.cos(beta), np.sin(beta)
         px, py = c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1]
-        fields = (t_body + t_fluid + pot, t_body, t_fluid, pot, px, py, g[:, 2] + x0 * py - y0 * px)
-        if np.ndim(y) == 1:
-            return Conserved(*(float(f[0]) for f in fields))
-        return Conserved(*fields)
+        return Conserved(t_body + t_fluid + pot, t_body, t_fluid, pot, px, py, g[:, 2] + x0 * py - y0 * px)
+
+    def _conserved_one(self, y: np.ndarray) -> Conserved:
+        n = self.n
+        zeta, theta = y[self._zeta_index], y[3 : 3 + n]
+        x0, y0, beta = y[3 + 2 * n :].tolist()
+        inertia = self.model.evaluate(theta)
+        body_zeta, fluid_zeta = inertia.body @ zeta, inertia.fluid @ zeta
+        t_body, t_fluid = 0.5 * float(zeta @ body_zeta), 0.5 * float(zeta @ fluid_zeta)
+        pot = 0.5 * float((theta * theta) @ self.k)
+        gx, gy, gw = (body_zeta[:3] + fluid_zeta[:3]).tolist()  # momenta in link 0's frame
+        c, s = math.cos(beta), math.sin(beta)
+        px, py = c * gx - s * gy, s * gx + c * gy
+        return Conserved(t_body + t_fluid + pot, t_body, t_fluid, pot, px, py, gw + x0 * py - y0 * px)
 
     def clearance(self, y: np.ndarray) -> tuple[float, tuple[int, int]]:
         """Signed contact margin of state ``y`` and the pair that sets it (see ``geometry.ContactMonitor``)."""

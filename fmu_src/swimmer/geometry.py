@@ -52,6 +52,20 @@ def centres(theta: np.ndarray, l: float) -> np.ndarray:
     return np.vstack((np.zeros(2), np.cumsum(steps, axis=0)))
 
 
+def link_poses(theta, l: float, pose) -> list[tuple[float, float, float]]:
+    """Inertial centre and axis angle ``(x_j, y_j, angle_j)`` of every link, given link 0's pose
+    ``(x0, y0, beta)``: the same chain as ``centres``, placed in the plane (a plain loop: this runs
+    once per FMU step, where numpy's per-call overhead would dominate for a few links)."""
+    x, y, angle = (float(v) for v in pose)
+    out = [(x, y, angle)]
+    for t in theta:
+        x, y = x + l * math.cos(angle), y + l * math.sin(angle)  # the hinge
+        angle += float(t)
+        x, y = x + l * math.cos(angle), y + l * math.sin(angle)
+        out.append((x, y, angle))
+    return out
+
+
 def centre_jacobian(theta: np.ndarray, l: float) -> np.ndarray:
     """Derivatives ``d r_j / d theta_k`` of the centres, shape ``(N, 2, n)``.
 

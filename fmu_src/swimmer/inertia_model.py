@@ -284,7 +284,7 @@ class ChebyshevInertia:
 
     def _check_range(self, theta: np.ndarray) -> np.ndarray:
         x = np.asarray(theta, dtype=float) / self.half_width
-        if np.any(np.abs(x) > 1.0):
+        if (np.abs(x) > 1.0).any():  # the method, not np.any: this runs at every right-hand side
             flat = np.asarray(theta, dtype=float).reshape(-1, self.n)
             row, i = np.unravel_index(np.argmax(np.abs(flat)), flat.shape)
             raise OutsideDomainError(
@@ -301,10 +301,14 @@ class ChebyshevInertia:
         OutsideDomainError
             If some ``|theta_i|`` exceeds the half-width.
         """
-        x = self._check_range(theta)
+        self._check_range(theta)
+        return self.evaluate_inside(theta)
+
+    def evaluate_inside(self, theta) -> GeneralisedMass:
+        """``evaluate`` for a shape known to be inside the box (no range check)."""
         out = self._series
-        for xi in x:
-            out = np.cos(self._orders * math.acos(xi)) @ out.reshape(self._orders.size, -1)
+        for t in theta:
+            out = np.cos(self._orders * math.acos(t / self.half_width)) @ out.reshape(self._orders.size, -1)
         size = self.n + 3
         out = out.reshape(-1, size, size)
         return GeneralisedMass(out[0], out[1], out[2:])
@@ -393,8 +397,10 @@ class HybridInertia:
 
     def evaluate(self, theta: np.ndarray) -> GeneralisedMass:
         """``M(Theta)`` parts and ``dM/dTheta`` from whichever model covers ``theta``."""
-        if max(abs(float(t)) for t in theta) <= self.half_width:
-            return self.surrogate.evaluate(theta)
+        if np.abs(theta).max() <= self.half_width:
+            return self.surrogate.evaluate_inside(theta)
+        if not np.isfinite(theta).all():
+            raise ValueError(f"the shape is not finite (theta = {np.asarray(theta).tolist()}): the state overflowed")
         if self.direct_calls == 0:
             LOG.warning("shape %s left the surrogate's box |theta| <= %.4g: using direct solves (slow)",
                         np.round(theta, 4).tolist(), self.half_width)

@@ -28,12 +28,15 @@ ATOL_RATIO = 1e-2  #: absolute tolerance = ATOL_RATIO * rtol (the state's entrie
 
 
 class SimulationError(RuntimeError):
-    """A run stopped early. ``time`` is when; ``trajectory`` holds the samples up to then (or ``None``)."""
+    """A run stopped early. ``time`` is when; ``kind`` is ``"contact"`` (links touched) or
+    ``"integrator"`` (the integrator or the mass matrix failed); ``trajectory`` holds the samples
+    up to then (or ``None``)."""
 
-    def __init__(self, message: str, time: float, trajectory: "Trajectory | None" = None):
+    def __init__(self, message: str, time: float, trajectory: "Trajectory | None" = None, kind: str = "integrator"):
         super().__init__(message)
         self.time = time
         self.trajectory = trajectory
+        self.kind = kind
 
 
 @dataclass
@@ -123,7 +126,10 @@ class Stepper:
         relative = y0.copy()
         relative[-3:] = 0.0
         # one solver for the whole trajectory: stepped on demand, sampled on its dense output
-        self._solver = DOP853(swimmer.rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
+        try:
+            self._solver = DOP853(swimmer.rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
+        except (ValueError, np.linalg.LinAlgError) as err:  # its first evaluations failed
+            raise SimulationError(f"the integrator could not start at t={self.t:.10g}: {err}", self.t) from err
         self._dense = None  # interpolant of the last accepted step
 
     def _absolute(self, relative: np.ndarray) -> np.ndarray:
@@ -137,6 +143,35 @@ class Stepper:
 
     def _clearance(self, y: np.ndarray) -> float:
         return self.swimmer.clearance(y)[0]
+
+    _SOLVER_FIELDS = ("t", "y", "t_old", "y_old", "f", "h_abs", "h_previous", "K", "nfev", "njev", "nlu", "status")
+
+    def snapshot(self) -> dict:
+        """The whole integrator state as plain floats and lists (JSON-serialisable, exact on round trip).
+
+        ``restore`` of it continues the trajectory bit for bit, whatever was done in between.
+        """
+        solver = self._solver
+        fields = {name: _plain(getattr(solver, name)) for name in self._SOLVER_FIELDS}
+        return {"t": self.t, "y": self.y.tolist(), "origin": self._origin.tolist(), "solver": fields,
+                "has_dense": self._dense is not None}
+
+    def restore(self, snapshot: dict) -> None:
+        """Return to a state taken by ``snapshot`` (of a stepper of the same swimmer and tolerance)."""
+        n = len(self.y)
+        if len(snapshot["y"]) != n:
+            raise ValueError(f"the snapshot is of a state of length {len(snapshot['y'])}, this stepper's is {n}")
+        solver = self._solver
+        for name, value in snapshot["solver"].items():
+            if name == "K":  # a view into the solver's extended stage array: fill it, do not rebind it
+                solver.K[...] = value
+            else:
+                setattr(solver, name, np.array(value, dtype=float) if isinstance(value, list) else value)
+        # the last step's interpolant is a function of the restored fields: rebuilding it gives the
+        # same polynomial bit for bit (its extra stages are not counted, so nfev stays as saved)
+        self._dense = solver.dense_output() if snapshot["has_dense"] else None
+        solver.nfev = snapshot["solver"]["nfev"]
+        self.t, self.y, self._origin = float(snapshot["t"]), np.array(snapshot["y"]), np.array(snapshot["origin"])
 
     @property
     def nfev(self) -> int:
@@ -163,8 +198,9 @@ class Stepper:
                 message = solver.step()
             except (ValueError, np.linalg.LinAlgError) as err:
                 self.t, self.y = t_old, self._absolute(y_old)
-                what = "links touch" if isinstance(err, ContactError) else "the mass matrix failed"
-                raise SimulationError(f"{what} in the step after t={t_old:.10g}: {err}", t_old) from err
+                kind = "contact" if isinstance(err, ContactError) else "integrator"
+                what = "links touch" if kind == "contact" else "the mass matrix failed"
+                raise SimulationError(f"{what} in the step after t={t_old:.10g}: {err}", t_old, kind=kind) from err
             if solver.status == "failed":
                 self.t, self.y = t_old, self._absolute(y_old)
                 raise SimulationError(f"integrator failed at t={t_old:.10g}: {message}", t_old)
@@ -183,7 +219,17 @@ class Stepper:
         _, pair = self.swimmer.clearance(y_hit)
         theta = self.swimmer.split(y_hit)[1]
         angles = ", ".join(f"theta{i + 1}={v:.6g}" for i, v in enumerate(theta))
-        raise SimulationError(f"links {pair[0]} and {pair[1]} touch at t={t_hit:.10g} ({angles} rad)", t_hit)
+        raise SimulationError(f"links {pair[0]} and {pair[1]} touch at t={t_hit:.10g} ({angles} rad)", t_hit,
+                              kind="contact")
+
+
+def _plain(value):
+    """A solver attribute as a JSON-friendly value (arrays as nested lists)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def output_times(t_end: float, dt_out: float) -> np.ndarray:
@@ -207,7 +253,12 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
         sample being the stopping point).
     """
     times = output_times(t_end, dt_out)
-    stepper = Stepper(swimmer, y0, rtol)
+    try:
+        stepper = Stepper(swimmer, y0, rtol)
+    except SimulationError as err:  # it could not start: the run is its initial state
+        first = np.asarray(y0, dtype=float)[None, :]
+        err.trajectory = Trajectory(times[:1], first, swimmer.conserved(first), swimmer.n, 0)
+        raise
     states = np.empty((times.size, len(stepper.y)))
     for i, t in enumerate(times):
         try:
