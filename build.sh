@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Set up everything on a fresh machine: a virtual environment in .venv with the project and its
-# test tools installed. Needs python3 >= 3.11 on PATH. Safe to run again (it reuses .venv).
-# The FMUs (dist/Swimmer{1,2,3}.fmu) are built here once their slaves exist (issue 4).
+# test tools installed, then the FMUs dist/Swimmer1.fmu, dist/Swimmer2.fmu and dist/Swimmer3.fmu
+# (FMI 2.0 co-simulation, pythonfmu). Needs python3 >= 3.11 on PATH. Safe to run again.
+#
+# An FMU for any other number of links N (1..12):
+#     .venv/bin/python -m swimmer_fmu.build --links N --dest dist
 set -euo pipefail
 cd "$(dirname "$0")"
 PYTHON=${PYTHON:-python3}
@@ -10,3 +13,4 @@ PYTHON=${PYTHON:-python3}
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e ".[test]"
 echo "build.sh: environment ready in .venv ($(.venv/bin/python --version))"
+.venv/bin/python -m swimmer_fmu.build --links 1 2 3 --dest dist

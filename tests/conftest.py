@@ -1,6 +1,9 @@
 """Shared fixtures and helpers for the test suite."""
 
+import json
 import os
+import subprocess
+import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see swimmer/__init__.py
 
@@ -29,3 +32,28 @@ def fresh_surrogate_cache(tmp_path_factory):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20121213)
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    """``{n_links: path}`` of Swimmer1/2/3.fmu built afresh from this checkout."""
+    from swimmer_fmu.build import build_fmu
+
+    folder = tmp_path_factory.mktemp("fmus")
+    return {n: build_fmu(n, folder) for n in (1, 2, 3)}
+
+
+def run_python(code: str, *args: str, cwd, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter (an FMU's Python modules must not be shared with this one)."""
+    return subprocess.run([sys.executable, "-c", code, *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def run_scenario(spec: dict, tmp_path, timeout: float = 600) -> tuple[dict, str]:
+    """Run ``harness.runner`` on ``spec`` in a fresh process; return its result and its stderr."""
+    spec_file, result_file = tmp_path / "spec.json", tmp_path / "result.json"
+    spec_file.write_text(json.dumps({**spec, "fmu": str(spec["fmu"])}))
+    run = subprocess.run([sys.executable, "-m", "harness.runner", str(spec_file), str(result_file)],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=timeout)
+    assert run.returncode == 0, run.stderr
+    return json.loads(result_file.read_text()), run.stderr

@@ -1,0 +1,222 @@
+"""Run one scenario of a co-simulation FMU with fmpy, in this process, and write what it produced.
+
+    python -m harness.runner SPEC.json RESULT.json
+
+This is the only code that talks to an FMU. It imports fmpy, numpy and the standard library and
+nothing of the swimmer package, so that the FMU runs its own bundled code (in a Python host all
+FMUs share one interpreter: run each scenario in a fresh process, as ``harness.validate`` does).
+
+SPEC (JSON object):
+    fmu            path of the .fmu
+    start_values   {name: value} set before initialisation (parameters, start values)
+    stop_time      end of the run (default: the FMU's default experiment)
+    steps          communication step sizes, used in turn (default: [the default experiment's step])
+    outputs        names to record (default: every output)
+    debug_logging  turn the FMU's debug logging on (default true: the log is part of the result)
+    save_at        optional time: at the first communication point at or after it, get and
+                   serialise the FMU state; after the run, restore it into the same instance
+                   and into a fresh one and repeat the rest of the run in each
+
+RESULT (JSON object): ``time`` (communication points), ``values`` {name: [...]}, ``error`` (null,
+or {call, message, time} of the first FMI call that failed), ``log`` ([status, category,
+message], ...), ``seconds`` (wall time of the stepping), and with ``save_at`` the repeats
+``restored_same`` and ``restored_new`` ({time, values, error}). Floats are written with
+``repr`` (exact): a repeat can be compared bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, stable step times
+
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.simulation import instantiate_fmu  # noqa: E402
+
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+class CallFailed(Exception):
+    """An FMI call failed: ``call`` names it, ``time`` is the communication point."""
+
+    def __init__(self, call: str, message: str, time: float):
+        super().__init__(message)
+        self.call, self.time = call, time
+
+
+@dataclass
+class Recording:
+    """Communication points and the recorded outputs at each."""
+
+    names: list[str]
+    time: list[float] = field(default_factory=list)
+    rows: list[list[float]] = field(default_factory=list)
+    error: dict | None = None
+
+    def as_dict(self) -> dict:
+        columns = list(zip(*self.rows, strict=True)) if self.rows else [[] for _ in self.names]
+        values = {n: list(c) for n, c in zip(self.names, columns, strict=True)}
+        return {"time": self.time, "values": values, "error": self.error}
+
+
+def communication_points(start: float, stop: float, steps: list[float]) -> list[float]:
+    """``start, start + h1, start + h1 + h2, ..`` (the steps used in turn), ending exactly at ``stop``."""
+    if not steps or any(not (h > 0 and math.isfinite(h)) for h in steps):
+        raise ValueError(f"steps must be finite and > 0, got {steps}")
+    if len(steps) == 1:  # t_k = start + k h, as the core's sampling does (no accumulated rounding)
+        count = int(math.floor((stop - start) / steps[0] + 1e-9))
+        points = [start + k * steps[0] for k in range(count + 1)]
+    else:
+        points, k = [start], 0
+        while points[-1] < stop - 1e-12 * max(1.0, abs(stop)):
+            points.append(points[-1] + steps[k % len(steps)])
+            k += 1
+        points.pop()
+    if not math.isclose(points[-1], stop, rel_tol=1e-12, abs_tol=1e-12):
+        points.append(stop)
+    else:
+        points[-1] = stop
+    return points
+
+
+class Session:
+    """One extracted FMU, its variables, and the instances made of it."""
+
+    def __init__(self, spec: dict):
+        self.spec = spec
+        self.path = spec["fmu"]
+        self.md = read_model_description(self.path, validate=False)
+        if self.md.coSimulation is None:
+            raise ValueError(f"{self.path} is not a co-simulation FMU")
+        self.unzipdir = extract(self.path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        experiment = self.md.defaultExperiment
+        self.start = float(experiment.startTime) if experiment and experiment.startTime is not None else 0.0
+        default_stop = float(experiment.stopTime) if experiment and experiment.stopTime is not None else None
+        default_step = float(experiment.stepSize) if experiment and experiment.stepSize is not None else None
+        self.stop = float(spec.get("stop_time", default_stop))
+        self.steps = [float(h) for h in spec.get("steps", [default_step])]
+        names = spec.get("outputs") or [v.name for v in self.md.modelVariables if v.causality == "output"]
+        missing = [n for n in names if n not in self.vars]
+        if missing:
+            raise ValueError(f"the FMU has no variables named {', '.join(missing)}")
+        self.names = names
+        self.output_refs = [self.vars[n].valueReference for n in names]
+        self.log: list[list] = []
+        self.instances = []
+
+    def _logger(self, component, instance_name, status, category, message):
+        self.log.append([STATUS[status] if 0 <= status < len(STATUS) else str(status),
+                         category.decode(errors="replace"), message.decode(errors="replace")])
+
+    def _call(self, name: str, t: float, function, *args):
+        try:
+            return function(*args)
+        except Exception as err:
+            raise CallFailed(name, str(err), t) from None
+
+    def new_instance(self):
+        """An instance with the spec's start values, initialised (at the experiment's start)."""
+        fmu = self._call("fmi2Instantiate", self.start, instantiate_fmu, self.unzipdir, self.md, "CoSimulation",
+                         False, bool(self.spec.get("debug_logging", True)), self._logger)
+        self.instances.append(fmu)
+        self._call("fmi2SetupExperiment", self.start, fmu.setupExperiment, None, self.start)
+        self._call("fmi2EnterInitializationMode", self.start, fmu.enterInitializationMode)
+        for name, value in self.spec.get("start_values", {}).items():
+            if name not in self.vars:
+                raise ValueError(f"the FMU has no variable named {name}")
+            var = self.vars[name]
+            setter = fmu.setString if var.type == "String" else fmu.setReal
+            self._call(f"fmi2Set{var.type} {name}", self.start, setter, [var.valueReference],
+                       [str(value) if var.type == "String" else float(value)])
+        self._call("fmi2ExitInitializationMode", self.start, fmu.exitInitializationMode)
+        return fmu
+
+    def run(self, fmu, points: list[float], recording: Recording) -> None:
+        """Step ``fmu`` through ``points`` (it must be at ``points[0]``), recording after each step."""
+        get = fmu.getReal
+        recording.time.append(points[0])
+        recording.rows.append(self._call("fmi2GetReal", points[0], get, self.output_refs))
+        for t, t_next in zip(points[:-1], points[1:], strict=True):
+            self._call("fmi2DoStep", t, fmu.doStep, t, t_next - t)
+            recording.time.append(t_next)
+            recording.rows.append(self._call("fmi2GetReal", t_next, get, self.output_refs))
+
+    def close(self) -> None:
+        shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+def run_spec(spec: dict) -> dict:
+    """Run the scenario ``spec`` (see the module's docstring) and return its result."""
+    session = Session(spec)
+    points = communication_points(session.start, session.stop, session.steps)
+    main = Recording(session.names)
+    result: dict = {}
+    saved, saved_at = None, None
+    started = time.perf_counter()
+    try:
+        fmu = session.new_instance()
+        save_at = spec.get("save_at")
+        if save_at is None:
+            session.run(fmu, points, main)
+        else:
+            index = next(i for i, t in enumerate(points) if t >= save_at)
+            session.run(fmu, points[: index + 1], main)
+            state = session._call("fmi2GetFMUstate", points[index], fmu.getFMUstate)
+            saved = session._call("fmi2SerializeFMUstate", points[index], fmu.serializeFMUstate, state)
+            fmu.freeFMUstate(state)
+            saved_at = index
+            tail = Recording(session.names)
+            session.run(fmu, points[index:], tail)
+            main.time += tail.time[1:]
+            main.rows += tail.rows[1:]
+    except CallFailed as err:
+        main.error = {"call": err.call, "message": str(err), "time": err.time}
+    result["seconds"] = time.perf_counter() - started
+    if saved is not None and main.error is None:
+        for key, fmu in (("restored_same", session.instances[0]), ("restored_new", None)):
+            repeat = Recording(session.names)
+            try:
+                if fmu is None:
+                    fmu = session.new_instance()
+                state = session._call("fmi2DeSerializeFMUstate", points[saved_at], fmu.deSerializeFMUstate, saved)
+                session._call("fmi2SetFMUstate", points[saved_at], fmu.setFMUstate, state)
+                fmu.freeFMUstate(state)
+                session.run(fmu, points[saved_at:], repeat)
+            except CallFailed as err:
+                repeat.error = {"call": err.call, "message": str(err), "time": err.time}
+            result[key] = repeat.as_dict()
+    if main.error is None:  # after a failed call FMI allows nothing more
+        for fmu in session.instances:
+            fmu.terminate()
+            fmu.freeInstance()
+    session.close()
+    result.update(main.as_dict())
+    result["log"] = session.log
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 2:
+        print("usage: python -m harness.runner SPEC.json RESULT.json", file=sys.stderr)
+        return 2
+    with open(argv[0]) as f:
+        spec = json.load(f)
+    try:
+        result = run_spec(spec)
+    except (ValueError, OSError, KeyError) as err:
+        result = {"setup_error": f"{type(err).__name__}: {err}"}
+    with open(argv[1], "w") as f:
+        json.dump(result, f)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,382 @@
+"""The FMUs Swimmer1/2/3: model description, agreement with the core, variable steps, state,
+reset, errors, several FMUs in one process, and other importers (libcosimpy, fmpy's command line).
+
+Every FMU run happens in a fresh process (``run_scenario``, ``run_python``): in a Python host all
+FMUs share the interpreter's modules, and this test process has the core imported already.
+"""
+
+import json
+import math
+import shutil
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import swimmer
+from conftest import run_python, run_scenario
+from swimmer.dynamics import Swimmer
+from swimmer.simulate import Stepper, simulate
+from swimmer_fmu import interface
+from swimmer_fmu.build import build_fmu
+
+CORE_COLUMNS = ["x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "V", "px", "py", "h"]
+
+
+def model_description(path) -> ET.Element:
+    with zipfile.ZipFile(path) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+def core_columns(n_links: int) -> list[str]:
+    n = n_links - 1
+    return CORE_COLUMNS + [f"theta{i}" for i in range(1, n + 1)] + [f"dtheta{i}" for i in range(1, n + 1)]
+
+
+def max_difference(result: dict, columns: dict, names) -> float:
+    return max(float(np.max(np.abs(np.array(result["values"][c]) - columns[c]))) for c in names)
+
+
+# -- the model description ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n_links", [1, 2, 3])
+def test_fmu_validates_and_declares_the_interface(fmus, n_links):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmus[n_links])) == []
+    root = model_description(fmus[n_links])
+    assert root.get("modelName") == f"Swimmer{n_links}"
+    cs = root.find("CoSimulation").attrib
+    assert cs["canGetAndSetFMUstate"] == cs["canSerializeFMUstate"] == "true"
+    assert cs["canHandleVariableCommunicationStepSize"] == "true"
+    experiment = root.find("DefaultExperiment").attrib
+    assert float(experiment["stopTime"]) == 80 and float(experiment["stepSize"]) == 0.01
+    variables = root.find("ModelVariables").findall("ScalarVariable")
+    names = [v.get("name") for v in variables]
+    assert names == [v.name for v in interface.parameters(n_links)] + [v.name for v in interface.outputs(n_links)]
+    n = n_links - 1
+    expected = {"b", "l", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start",
+                "x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "V", "px", "py", "h"}
+    expected |= {f"{p}{i}{s}" for i in range(1, n + 1) for p, s in (("k", ""), ("theta", ""), ("dtheta", ""),
+                                                                    ("theta", "_start"), ("dtheta", "_start"))}
+    expected |= {f"link{j}_{q}" for j in range(n_links) for q in ("x", "y", "angle")}
+    assert expected <= set(names)
+    for var in variables:
+        assert len(var.get("description", "")) > 10, var.get("name")
+        if var.get("causality") == "parameter":
+            assert var.get("variability") == "fixed"
+    u_start = next(v for v in variables if v.get("name") == "u_start")
+    assert float(u_start.find("Real").get("start")) == 1.0
+    outputs = [i for i, v in enumerate(variables, start=1) if v.get("causality") == "output"]
+    structure = root.find("ModelStructure")
+    for section in ("Outputs", "InitialUnknowns"):
+        assert [int(u.get("index")) for u in structure.find(section)] == outputs
+
+
+def test_fmu_bundles_its_code_and_documentation(fmus):
+    with zipfile.ZipFile(fmus[2]) as z:
+        files = set(z.namelist())
+        doc = z.read("documentation/index.html").decode()
+    assert {"resources/Swimmer2.py", "resources/swimmer/dynamics.py", "resources/swimmer_fmu/slave.py",
+            "resources/swimmer/added_mass/bie.py", "binaries/linux64/Swimmer2.so"} <= files
+    assert not any("__pycache__" in f for f in files)
+    for needed in ("numpy", "scipy", "LD_PRELOAD", "PYTHONPATH", "libpython", "fmi2Fatal", "swimmer.contact"):
+        assert needed in doc
+
+
+# -- agreement with the core -------------------------------------------------------------------
+
+
+def test_swimmer2_agrees_with_the_core_over_the_default_experiment(fmus, tmp_path):
+    """T = 80, step 0.01, rtol 1e-10, the paper's perturbation (the FMU's defaults)."""
+    result, _ = run_scenario({"fmu": fmus[2]}, tmp_path)
+    assert result["error"] is None and result["time"][-1] == 80.0 and len(result["time"]) == 8001
+    swimmer = Swimmer(0.1, [0.35])
+    run = simulate(swimmer, swimmer.state(theta=[0.1]), 80.0, 0.01, 1e-10)
+    assert np.array_equal(result["time"], run.t)
+    assert max_difference(result, run.columns(), core_columns(2)) <= 1e-9
+    assert any("physics core swimmer" in message and "/resources/swimmer" in message
+               for _, category, message in result["log"] if category == "swimmer.info")
+
+
+@pytest.mark.parametrize("n_links, start, b, k", [
+    (1, {"v_start": 0.05, "Omega_start": 0.01, "beta_start": 0.3}, 0.3, []),
+    (3, {"theta1_start": 0.1, "theta2_start": -0.05, "dtheta2_start": 0.02}, 0.2, [0.4, 0.6]),
+])
+def test_swimmer1_and_swimmer3_agree_with_the_core(fmus, tmp_path, n_links, start, b, k):
+    parameters = {"b": b, **{f"k{i + 1}": v for i, v in enumerate(k)}}
+    result, _ = run_scenario({"fmu": fmus[n_links], "stop_time": 10, "start_values": {**parameters, **start}},
+                             tmp_path)
+    assert result["error"] is None
+    swimmer = Swimmer(b, k)
+    n = n_links - 1
+    y0 = swimmer.state(theta=[start.get(f"theta{i}_start", 0.0) for i in range(1, n + 1)],
+                       dtheta=[start.get(f"dtheta{i}_start", 0.0) for i in range(1, n + 1)],
+                       v=start.get("v_start", 0.0), omega=start.get("Omega_start", 0.0),
+                       pose=(0.0, 0.0, start.get("beta_start", 0.0)))
+    run = simulate(swimmer, y0, 10.0, 0.01, 1e-10)
+    assert max_difference(result, run.columns(), core_columns(n_links)) <= 1e-9
+
+
+def test_link_outputs_draw_the_chain(fmus, tmp_path):
+    """Neighbouring centres are 2 l apart through the hinge; the angles add up the hinge angles."""
+    result, _ = run_scenario({"fmu": fmus[3], "stop_time": 2, "start_values": {"theta2_start": 0.2}}, tmp_path)
+    v = {name: np.array(values) for name, values in result["values"].items()}
+    assert np.allclose(v["link0_x"], v["x"], atol=0) and np.allclose(v["link0_angle"], v["beta"], atol=0)
+    for j in (1, 2):
+        assert np.allclose(v[f"link{j}_angle"] - v[f"link{j - 1}_angle"], v[f"theta{j}"], atol=1e-14)
+        hinge_x = v[f"link{j - 1}_x"] + 1.1 * np.cos(v[f"link{j - 1}_angle"])
+        hinge_y = v[f"link{j - 1}_y"] + 1.1 * np.sin(v[f"link{j - 1}_angle"])
+        assert np.allclose(v[f"link{j}_x"] - hinge_x, 1.1 * np.cos(v[f"link{j}_angle"]), atol=1e-13)
+        assert np.allclose(v[f"link{j}_y"] - hinge_y, 1.1 * np.sin(v[f"link{j}_angle"]), atol=1e-13)
+
+
+def test_variable_communication_steps_continue_one_trajectory(fmus, tmp_path):
+    """Steps 0.01 and 0.037 in turn: the same trajectory as the core's stepper sampled there."""
+    result, _ = run_scenario({"fmu": fmus[2], "stop_time": 20, "steps": [0.01, 0.037]}, tmp_path)
+    swimmer = Swimmer(0.1, [0.35])
+    stepper = Stepper(swimmer, swimmer.state(theta=[0.1]), 1e-10)
+    times = result["time"]
+    states = np.array([stepper.advance(t) for t in times])
+    theta = np.array(result["values"]["theta1"])
+    assert np.max(np.abs(theta - states[:, 3])) <= 1e-9
+    assert np.max(np.abs(np.array(result["values"]["x"]) - states[:, -3])) <= 1e-9
+    assert np.diff(times).min() > 0.009 and np.isclose(np.diff(times).max(), 0.037)
+
+
+# -- state, reset, re-instantiation ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n_links", [2, 3])
+def test_restored_state_repeats_the_run_bit_for_bit(fmus, tmp_path, n_links):
+    """Save at t = 5 (serialised), go on to 12, restore into the same and into a new instance, repeat."""
+    result, _ = run_scenario({"fmu": fmus[n_links], "stop_time": 12, "steps": [0.01, 0.037], "save_at": 5},
+                             tmp_path)
+    assert result["error"] is None
+    start = result["time"].index(result["restored_same"]["time"][0])
+    assert 5 <= result["time"][start] < 5.04
+    for key in ("restored_same", "restored_new"):
+        repeat = result[key]
+        assert repeat["error"] is None and repeat["time"] == result["time"][start:]
+        for name, values in result["values"].items():
+            assert repeat["values"][name] == values[start:], (key, name)  # exact equality
+
+
+LOOP = r"""
+import sys, json
+from fmpy import read_model_description, extract
+from fmpy.fmi2 import FMU2Slave
+path, how, count = sys.argv[1], sys.argv[2], int(sys.argv[3])
+md = read_model_description(path); folder = extract(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+outputs = [vr[n] for n in ("x", "theta1", "E", "h")]
+finals = []
+fmu = None
+for i in range(count):
+    if fmu is None or how == "instantiate":
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier="Swimmer2", instanceName=f"run{i}")
+        fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([vr["theta1_start"]], [0.1 + 0.001 * (i % 2)])
+    fmu.exitInitializationMode()
+    for k in range(50):
+        fmu.doStep(0.01 * k, 0.01)
+    finals.append(fmu.getReal(outputs))
+    if how == "instantiate":
+        fmu.terminate(); fmu.freeInstance()
+    else:
+        fmu.reset()
+print(json.dumps(finals))
+"""
+
+
+@pytest.mark.parametrize("how", ["reset", "instantiate"])
+def test_reset_and_reinstantiation_many_times_in_one_process(fmus, tmp_path, how):
+    run = run_python(LOOP, str(fmus[2]), how, "40", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    finals = json.loads(run.stdout)
+    assert len(finals) == 40
+    assert all(f == finals[0] for f in finals[0::2]) and all(f == finals[1] for f in finals[1::2])
+    assert finals[0] != finals[1]  # the parameters set after each reset took effect
+
+
+# -- errors ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name, value, says", [
+    ("b", 0.0, "b (aspect ratio b/a) must be > 0"),
+    ("b", -1.0, "b (aspect ratio b/a) must be > 0"),
+    ("b", math.nan, "b must be a finite real number"),
+    ("k1", -0.1, "k1 (spring stiffness) must be >= 0"),
+    ("l", 1.0, "l (centre-to-hinge distance, in units of a) must be > 1"),
+    ("rtol", 1.0, "rtol must be in [1e-14, 0.01]"),
+    ("theta1_start", math.nan, "theta1_start must be a finite real number"),
+    ("theta1_start", 3.0, "initial shape has links 0 and 1 touching"),
+    ("added_mass", "fem", "added-mass method 'fem' not understood"),
+])
+def test_bad_parameters_fail_initialisation_with_a_message(fmus, tmp_path, name, value, says):
+    result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 1, "start_values": {name: value}}, tmp_path)
+    error = result["error"]
+    assert error["call"] == "fmi2ExitInitializationMode" and "fatal" in error["message"]
+    logged = [(status, message) for status, category, message in result["log"] if category == "swimmer.parameter"]
+    assert len(logged) == 1 and logged[0][0] == "error" and says in logged[0][1]
+    assert "error [swimmer.parameter]" in stderr and says in stderr
+
+
+def test_without_debug_logging_the_reason_is_still_on_stderr(fmus, tmp_path):
+    result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 1, "debug_logging": False,
+                                   "start_values": {"k1": -1.0}}, tmp_path)
+    assert result["error"] is not None and result["log"] == []  # pythonfmu forwards nothing
+    assert "Swimmer2 instance" in stderr and "k1 (spring stiffness) must be >= 0" in stderr
+
+
+def test_links_that_touch_end_the_step_with_an_error(fmus, tmp_path):
+    """The cheap panel model reaches contact quickly (see test_dynamics_conservation)."""
+    start = {"added_mass": "panels:8", "k1": 0.0, "theta1_start": 2.6, "dtheta1_start": 5.0, "rtol": 1e-8}
+    result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 5, "start_values": start}, tmp_path)
+    error = result["error"]
+    assert error["call"] == "fmi2DoStep" and 0 < error["time"] < 5
+    logged = [m for s, c, m in result["log"] if c == "swimmer.contact" and s == "error"]
+    assert len(logged) == 1 and "links 0 and 1 touch" in logged[0]  # at an accepted step or within one
+    assert "error [swimmer.contact]" in stderr
+
+
+def test_an_integrator_failure_ends_the_step_with_an_error(fmus, tmp_path):
+    """A start so fast that DOP853's step underflows (the state is finite; its motion is not resolvable)."""
+    result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 1, "start_values": {"u_start": 1e150}}, tmp_path)
+    logged = [m for s, c, m in result["log"] if c == "swimmer.integrator" and s == "error"]
+    assert result["error"]["call"] == "fmi2DoStep"
+    assert len(logged) == 1 and "integrator failed at t=0" in logged[0]
+    assert "error [swimmer.integrator]" in stderr
+
+
+RECOVER = r"""
+import sys, json
+from fmpy import read_model_description, extract
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import FMICallException
+path = sys.argv[1]
+md = read_model_description(path); folder = extract(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier="Swimmer2", instanceName="a")
+fmu.instantiate()
+statuses = []
+for i in range(20):  # fail, reset, fail again ...
+    fmu.setupExperiment(startTime=0.0); fmu.enterInitializationMode()
+    fmu.setReal([vr["b"]], [-1.0])
+    try:
+        fmu.exitInitializationMode()
+    except FMICallException as err:
+        statuses.append(err.status)
+    fmu.reset()
+fmu.setupExperiment(startTime=0.0); fmu.enterInitializationMode(); fmu.exitInitializationMode()
+state = fmu.getFMUstate()
+try:
+    fmu.doStep(1.0, 0.01)  # not the current time
+except FMICallException as err:
+    statuses.append(err.status)
+fmu.setFMUstate(state)  # an error leaves the instance restorable
+for k in range(100):
+    fmu.doStep(0.01 * k, 0.01)
+print(json.dumps({"statuses": statuses, "theta1": fmu.getReal([vr["theta1"]])[0]}))
+fmu.terminate(); fmu.freeInstance()
+"""
+
+
+def test_after_errors_the_instance_can_be_reset_or_restored(fmus, tmp_path):
+    run = run_python(RECOVER, str(fmus[2]), cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert out["statuses"] == [4] * 21  # fmi2Fatal: pythonfmu 0.7.0 maps every exception to it
+    assert "error [swimmer.usage]: fmi2DoStep from t=1.0, but the FMU is at t=0.0" in run.stderr
+    swimmer = Swimmer(0.1, [0.35])
+    expected = Stepper(swimmer, swimmer.state(theta=[0.1]), 1e-10).advance(1.0)[3]
+    assert abs(out["theta1"] - expected) <= 1e-12
+
+
+# -- several FMUs in one process, other importers ----------------------------------------------
+
+TWO = r"""
+import sys, json
+from fmpy import simulate_fmu
+out = {}
+for path in sys.argv[1:]:
+    try:
+        r = simulate_fmu(path, stop_time=2.0, output_interval=0.01)
+        out[path] = float(r["E"][-1])
+    except Exception as err:
+        out[path] = str(err)
+print(json.dumps(out))
+"""
+
+
+def test_fmus_share_one_process_and_refuse_a_different_core(fmus, tmp_path):
+    """Swimmer2 and Swimmer3 bundle the same code: they run side by side. An FMU built from a
+    different core is refused (Python would otherwise run the first FMU's core under its name)."""
+    variant = tmp_path / "core_variant"
+    shutil.copytree(Path(swimmer.__file__).parent, variant, ignore=shutil.ignore_patterns("__pycache__"))
+    with open(variant / "params.py", "a") as f:
+        f.write("\n# a different build of the core\n")
+    other = build_fmu(2, tmp_path / "variant", core=variant)
+    run = run_python(TWO, str(fmus[2]), str(fmus[3]), str(fmus[2]), str(other), cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    for n in (2, 3):
+        (tmp_path / f"alone{n}").mkdir()
+        alone, _ = run_scenario({"fmu": fmus[n], "stop_time": 2, "outputs": ["E"]}, tmp_path / f"alone{n}")
+        assert out[str(fmus[n])] == alone["values"]["E"][-1]
+    assert "Failed to instantiate" in out[str(other)]
+    assert "different version of package 'swimmer'" in run.stderr
+
+
+COSIM = r"""
+import sys, json
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimSlave import CosimLocalSlave
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+log_output_level(CosimLogLevel.WARNING)
+path, names = sys.argv[1], sys.argv[2].split(",")
+execution = CosimExecution.from_step_size(step_size=10_000_000)  # 0.01 in nanoseconds
+index = execution.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="fish"))
+observer = CosimObserver.create_last_value()
+execution.add_observer(observer=observer)
+refs = {v.name.decode(): v.reference for v in execution.slave_variables(slave_index=index)}
+execution.real_initial_value(slave_index=index, variable_reference=refs["b"], value=0.2)
+execution.real_initial_value(slave_index=index, variable_reference=refs["theta1_start"], value=0.05)
+ok = execution.simulate_until(target_time=2_000_000_000)
+values = observer.last_real_values(slave_index=index, variable_references=[refs[n] for n in names])
+print(json.dumps({"ok": ok, "values": dict(zip(names, values)), "status": execution.status().current_time}))
+"""
+
+
+def test_libcosimpy_runs_the_same_fmu_with_the_same_results(fmus, tmp_path):
+    names = ["x", "y", "beta", "theta1", "dtheta1", "E", "px", "h"]
+    run = run_python(COSIM, str(fmus[2]), ",".join(names), cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert out["ok"] and out["status"] == 2_000_000_000
+    result, _ = run_scenario({"fmu": fmus[2], "stop_time": 2, "start_values": {"b": 0.2, "theta1_start": 0.05},
+                              "outputs": names}, tmp_path)
+    for name in names:
+        assert abs(out["values"][name] - result["values"][name][-1]) <= 1e-12, name
+
+
+def test_fmpy_command_line_simulates_the_fmu(fmus, tmp_path):
+    import subprocess
+    import sys
+
+    csv = tmp_path / "out.csv"
+    fmpy = Path(sys.executable).parent / "fmpy"  # the command users run
+    run = subprocess.run([str(fmpy), "simulate", str(fmus[2]), "--stop-time", "2",
+                          "--output-interval", "0.01", "--start-values", "b", "0.2", "--output-file", str(csv)],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    header = csv.read_text().splitlines()[0].replace('"', "").split(",")
+    rows = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert header[0] == "time" and {"x", "theta1", "E", "link1_angle"} <= set(header)
+    assert rows[-1, 0] == 2.0 and rows.shape[0] == 201
