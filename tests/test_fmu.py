@@ -380,3 +380,41 @@ def test_fmpy_command_line_simulates_the_fmu(fmus, tmp_path):
     rows = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert header[0] == "time" and {"x", "theta1", "E", "link1_angle"} <= set(header)
     assert rows[-1, 0] == 2.0 and rows.shape[0] == 201
+
+
+def test_a_c_host_runs_the_fmu_with_libpython_preloaded(fmus, tmp_path):
+    """What a non-Python host needs: LD_PRELOAD of libpython and PYTHONPATH to numpy and scipy."""
+    import os
+    import subprocess
+    import sysconfig
+
+    import fmpy
+    import numpy
+    from fmpy import read_model_description
+
+    libpython = Path(sysconfig.get_config_var("LIBDIR")) / str(sysconfig.get_config_var("LDLIBRARY"))
+    if shutil.which("gcc") is None or not libpython.is_file() or libpython.suffix != ".so":
+        pytest.skip(f"needs gcc and a shared libpython (found {libpython})")
+    host = tmp_path / "host"
+    subprocess.run(["gcc", "-O1", "-I", str(Path(fmpy.__file__).parent / "c-code"), "-o", str(host),
+                    str(Path(__file__).parent / "data" / "fmi2_host.c"), "-ldl"], check=True)
+    folder = tmp_path / "fmu"
+    with zipfile.ZipFile(fmus[2]) as z:
+        z.extractall(folder)
+    md = read_model_description(str(fmus[2]))
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    args = [str(host), str(folder), "Swimmer2", md.guid, "1.0", str(refs["E"]), str(refs["theta1"])]
+    bare = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert "undefined symbol" in bare.stdout  # the FMU's library does not link libpython
+    env = dict(os.environ, LD_PRELOAD=str(libpython), PYTHONPATH=str(Path(numpy.__file__).parent.parent))
+    run = subprocess.run(args, capture_output=True, text=True, timeout=300, env=env)
+    lines = run.stdout.splitlines()
+    assert "exit init status 0" in lines and lines[-1] == "done", run.stdout + run.stderr
+    assert any("physics core swimmer" in line and str(folder / "resources" / "swimmer") in line for line in lines)
+    energy, theta1 = (float(v) for v in next(line for line in lines if line.startswith("outputs")).split()[1:])
+    swimmer_ = Swimmer(0.1, [0.35])
+    y = Stepper(swimmer_, swimmer_.state(theta=[0.1]), 1e-10).advance(1.0)
+    assert abs(energy - swimmer_.conserved(y).E) <= 1e-14 and abs(theta1 - y[3]) <= 1e-14
+    # pythonfmu 0.7.0's embedded interpreter sometimes crashes at process exit, after all the work
+    # (seen in about 1 run in 10 here; FMI_NOTES.md): a complete output is what this test demands
+    assert run.returncode in (0, -11), run.returncode

@@ -131,6 +131,7 @@ class Stepper:
         except (ValueError, np.linalg.LinAlgError) as err:  # its first evaluations failed
             raise SimulationError(f"the integrator could not start at t={self.t:.10g}: {err}", self.t) from err
         self._dense = None  # interpolant of the last accepted step
+        self._interpolated: tuple = (None, {})  # (interpolant, {time: state}) of the last interpolate
 
     def _absolute(self, relative: np.ndarray) -> np.ndarray:
         """The state with its pose mapped from the initial pose's frame back to the inertial one."""
@@ -139,6 +140,31 @@ class Stepper:
         out = relative.copy()
         dx, dy, dbeta = relative[-3:]
         out[-3:] = (x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta)
+        return out
+
+    @property
+    def step_end(self) -> float:
+        """End of the integrator's last accepted step: ``interpolate`` serves times up to it."""
+        return self._solver.t
+
+    def interpolate(self, times) -> np.ndarray:
+        """States at ``times`` (within the last accepted step, ``t <= times <= step_end``) from its
+        interpolant, shape ``(len(times), 2n+6)``; nothing is integrated and nothing moves.
+
+        Row ``i`` is bit-identical to the state ``advance(times[i])`` would compute (the same
+        element-wise arithmetic), so a caller may compute outputs for coming samples in one batch;
+        ``advance`` to one of these times then returns the row instead of evaluating it again.
+        """
+        times = np.asarray(times, dtype=float)
+        if self._dense is None or times.size == 0 or times.min() < self._dense.t_old or times.max() > self.step_end:
+            raise ValueError(f"interpolate serves times within the last step [{self.t}, {self.step_end}]")
+        relative = self._dense(times).T
+        x0, y0, beta0 = self._origin
+        c, s = math.cos(beta0), math.sin(beta0)
+        out = relative.copy()
+        dx, dy, dbeta = relative[:, -3], relative[:, -2], relative[:, -1]
+        out[:, -3], out[:, -2], out[:, -1] = x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta
+        self._interpolated = (self._dense, dict(zip(times.tolist(), out, strict=True)))  # advance reuses them
         return out
 
     def _clearance(self, y: np.ndarray) -> float:
@@ -192,6 +218,10 @@ class Stepper:
         if t_end == self.t:
             return self.y
         solver = self._solver
+        dense, known = self._interpolated
+        if t_end <= solver.t and dense is self._dense and t_end in known:
+            self.t, self.y = t_end, known[t_end].copy()
+            return self.y
         while solver.t < t_end:
             t_old, y_old = solver.t, solver.y.copy()
             try:

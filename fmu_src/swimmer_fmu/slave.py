@@ -46,6 +46,8 @@ from .interface import LOG_CATEGORIES, STEP_SIZE, STOP_TIME  # noqa: E402
 # fault after about 2 of them; 300 in a row are fine with this list).
 _FAILED_INSTANCES: list = []
 
+_MAX_AHEAD = 64  #: most communication points whose outputs one batch computes
+
 
 class SwimmerFMUError(RuntimeError):
     """A failed FMI call; the message says what happened."""
@@ -106,6 +108,7 @@ class SwimmerSlave(Fmi2Slave):
         self._parameters = {v.name: v.start for v in interface.parameters(n_links)}
         self._output_names = [v.name for v in interface.outputs(n_links)]
         self._values = [0.0] * len(self._output_names)
+        self._ahead: dict[float, tuple[list, list]] = {}  # time -> (state, outputs) for coming steps
         self._start_time = 0.0
         self._initialised = False
         self._swimmer: Swimmer | None = None
@@ -156,7 +159,11 @@ class SwimmerSlave(Fmi2Slave):
                        f"t={current_time!r}: {err}")
         finally:
             _FORWARD.running.pop()
-        self._show(y)
+        ahead = self._ahead.get(current_time + step_size)
+        if ahead is not None and ahead[0] == y.tolist():
+            self._values = ahead[1]
+        else:
+            self._look_ahead(current_time + step_size, step_size)
         return True
 
     def get_real(self, vrs: list[int]) -> list[float]:
@@ -171,7 +178,8 @@ class SwimmerSlave(Fmi2Slave):
     def _get_fmu_state(self) -> dict:
         return {"parameters": dict(self._parameters), "start_time": self._start_time,
                 "initialised": self._initialised,
-                "stepper": None if self._stepper is None else self._stepper.snapshot()}
+                "stepper": None if self._stepper is None else self._stepper.snapshot(),
+                "ahead": [[t, state, values] for t, (state, values) in self._ahead.items()]}
 
     def _set_fmu_state(self, state: dict) -> None:
         self._parameters = dict(state["parameters"])
@@ -181,6 +189,7 @@ class SwimmerSlave(Fmi2Slave):
             self._start()
             self._stepper.restore(state["stepper"])
             self._show(self._stepper.y)
+        self._ahead = {t: (row, values) for t, row, values in state["ahead"]}
         self._initialised = state["initialised"]
 
     def to_xml(self, model_options=None):
@@ -233,6 +242,36 @@ class SwimmerSlave(Fmi2Slave):
         if self._stepper is None:  # an output read during initialisation, before the model exists
             self._start()
         return self._values[i]
+
+    def _look_ahead(self, target: float, step: float) -> None:
+        """Show the outputs at ``target`` and compute those of the host's next communication points
+        that fall within the integrator's current step, in one batch (the per-step cost of the
+        energy and link outputs is otherwise most of the FMU's overhead).
+
+        The host's next points are guessed only when ``target`` lies on the grid ``start + m h``
+        with ``h`` the step read as a short decimal (fmpy and the harness step so); a guess is used
+        only if the host then asks for exactly that time and the state there is exactly the one
+        the guess was computed from, so a wrong guess costs time, never accuracy.
+        """
+        start, stepper = self._start_time, self._stepper
+        times = [target]
+        grid = float(f"{step:.12g}")
+        m = round((target - start) / grid)
+        if start + m * grid == target:
+            while len(times) < _MAX_AHEAD and (t := start + (m + len(times)) * grid) <= stepper.step_end:
+                times.append(t)
+        if len(times) == 1:
+            self._ahead = {}
+            self._show(stepper.y)
+            return
+        states = stepper.interpolate(times)
+        c, n = self._swimmer.conserved(states), self.N_LINKS - 1
+        columns = np.column_stack((states[:, 2 * n + 3 :], states[:, : 2 * n + 3], c.E, c.T_body, c.T_fluid, c.V,
+                                   c.px, c.py, c.h))
+        rows = [row + [value for link in link_poses(state[3 : 3 + n], self._swimmer.l, state[2 * n + 3 :])
+                       for value in link] for row, state in zip(columns.tolist(), states, strict=True)]
+        self._ahead = {t: (state, row) for t, state, row in zip(times[1:], states[1:].tolist(), rows[1:], strict=True)}
+        self._values = rows[0]
 
     def _show(self, y: np.ndarray) -> None:
         """Fill the outputs from the full state ``y`` (see ``swimmer.dynamics``)."""
