@@ -13,6 +13,8 @@ SPEC (JSON object):
     steps          communication step sizes, used in turn (default: [the default experiment's step])
     outputs        names to record (default: every output)
     debug_logging  turn the FMU's debug logging on (default true: the log is part of the result)
+    deadline       optional wall-clock seconds for the stepping: past it the run stops after the
+                   current step, keeping what it recorded (error call "deadline")
     save_at        optional time: at the first communication point at or after it, get and
                    serialise the FMU state; after the run, restore it into the same instance
                    and into a fresh one and repeat the rest of the run in each
@@ -110,10 +112,13 @@ class Session:
         self.output_refs = [self.vars[n].valueReference for n in names]
         self.log: list[list] = []
         self.instances = []
+        deadline = spec.get("deadline")
+        self.deadline_at = math.inf if deadline is None else time.perf_counter() + float(deadline)
+        self.deadline = deadline
 
     def _logger(self, component, instance_name, status, category, message):
-        self.log.append([STATUS[status] if 0 <= status < len(STATUS) else str(status),
-                         category.decode(errors="replace"), message.decode(errors="replace")])
+        text = [b.decode(errors="replace") if b else "" for b in (category, message)]  # either may be NULL
+        self.log.append([STATUS[status] if 0 <= status < len(STATUS) else str(status), *text])
 
     def _call(self, name: str, t: float, function, *args):
         try:
@@ -147,6 +152,9 @@ class Session:
             self._call("fmi2DoStep", t, fmu.doStep, t, t_next - t)
             recording.time.append(t_next)
             recording.rows.append(self._call("fmi2GetReal", t_next, get, self.output_refs))
+            if time.perf_counter() > self.deadline_at:
+                raise CallFailed("deadline", f"stopped at t={t_next:g}: the run took longer than its "
+                                 f"{self.deadline:g} s", t_next)
 
     def close(self) -> None:
         shutil.rmtree(self.unzipdir, ignore_errors=True)
@@ -213,8 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         result = run_spec(spec)
     except (ValueError, OSError, KeyError) as err:
         result = {"setup_error": f"{type(err).__name__}: {err}"}
-    with open(argv[1], "w") as f:
+    with open(argv[1] + ".part", "w") as f:
         json.dump(result, f)
+    os.replace(argv[1] + ".part", argv[1])  # complete or absent, whatever happens at exit
     return 0
 
 

@@ -150,11 +150,11 @@ def test_variable_communication_steps_continue_one_trajectory(fmus, tmp_path):
 # -- state, reset, re-instantiation ------------------------------------------------------------
 
 
-@pytest.mark.parametrize("n_links", [2, 3])
-def test_restored_state_repeats_the_run_bit_for_bit(fmus, tmp_path, n_links):
-    """Save at t = 5 (serialised), go on to 12, restore into the same and into a new instance, repeat."""
-    result, _ = run_scenario({"fmu": fmus[n_links], "stop_time": 12, "steps": [0.01, 0.037], "save_at": 5},
-                             tmp_path)
+@pytest.mark.parametrize("n_links, steps", [(2, [0.01, 0.037]), (2, [0.01]), (3, [0.01, 0.037]), (3, [0.01])])
+def test_restored_state_repeats_the_run_bit_for_bit(fmus, tmp_path, n_links, steps):
+    """Save at t = 5 (serialised), go on to 12, restore into the same and into a new instance, repeat.
+    Constant steps exercise the outputs computed ahead in batches (they are part of the state)."""
+    result, _ = run_scenario({"fmu": fmus[n_links], "stop_time": 12, "steps": steps, "save_at": 5}, tmp_path)
     assert result["error"] is None
     start = result["time"].index(result["restored_same"]["time"][0])
     assert 5 <= result["time"][start] < 5.04

@@ -52,6 +52,19 @@ CONTACT_MARGIN = 0.8  #: default half-width, as a fraction of the contact-free b
 CACHE_FORMAT = 1  #: bump when the surrogate's construction changes, to invalidate caches
 
 
+def _source_digest() -> str:
+    """SHA-256 of this package's sources: part of every cache key, so that cached results never
+    outlive the code that computed them (another version, a modified copy)."""
+    digest = hashlib.sha256()
+    package = Path(__file__).resolve().parent
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+SOURCE_DIGEST = _source_digest()
+
+
 class OutsideDomainError(ValueError):
     """The shape left the surrogate's box."""
 
@@ -236,7 +249,7 @@ class ChebyshevInertia:
         folder = cache_dir()
         if folder is None:
             return None
-        key = repr((CACHE_FORMAT, self.b, self.l, self.n, self.half_width, self.tol)).encode()
+        key = repr((CACHE_FORMAT, SOURCE_DIGEST, self.b, self.l, self.n, self.half_width, self.tol)).encode()
         return folder / f"surrogate_N{self.n + 1}_{hashlib.sha256(key).hexdigest()[:20]}.npz"
 
     def _load(self) -> bool:

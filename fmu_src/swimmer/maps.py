@@ -25,7 +25,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from .added_mass import DEFAULT_TOL
-from .inertia_model import cache_dir
+from .inertia_model import SOURCE_DIGEST, cache_dir
 from .linear import analyse, coast_data, jacobian_parts
 from .params import check_chain
 
@@ -140,7 +140,7 @@ def _cache_path(b_values, l, n_links, method, tol):
     folder = cache_dir()
     if folder is None:
         return None
-    key = repr((CACHE_FORMAT, np.round(b_values, 12).tobytes(), l, n_links, method, tol)).encode()
+    key = repr((CACHE_FORMAT, SOURCE_DIGEST, np.round(b_values, 12).tobytes(), l, n_links, method, tol)).encode()
     return folder / f"coast_N{n_links}_{hashlib.sha256(key).hexdigest()[:20]}.npz"
 
 

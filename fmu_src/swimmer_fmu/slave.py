@@ -179,6 +179,7 @@ class SwimmerSlave(Fmi2Slave):
         return {"parameters": dict(self._parameters), "start_time": self._start_time,
                 "initialised": self._initialised,
                 "stepper": None if self._stepper is None else self._stepper.snapshot(),
+                "outputs": [float(v) for v in self._values],
                 "ahead": [[t, state, values] for t, (state, values) in self._ahead.items()]}
 
     def _set_fmu_state(self, state: dict) -> None:
@@ -188,7 +189,7 @@ class SwimmerSlave(Fmi2Slave):
         if state["stepper"] is not None:
             self._start()
             self._stepper.restore(state["stepper"])
-            self._show(self._stepper.y)
+        self._values = list(state["outputs"])  # as they were (computed one by one or in a batch)
         self._ahead = {t: (row, values) for t, row, values in state["ahead"]}
         self._initialised = state["initialised"]
 

@@ -1,0 +1,71 @@
+"""The linearised model the harness compares against: the physics core's exact Jacobian at the
+coast (``swimmer.linear``), computed here, independently of the FMU under test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from swimmer.geometry import contact_angle as _contact_angle
+from swimmer.linear import analyse, coast_data, jacobian, linear_reference
+
+
+@dataclass(frozen=True)
+class Linearisation:
+    """``A`` at the coast for ``(b, l, k)``, its verdict, and the oscillatory modes' directions."""
+
+    A: np.ndarray
+    stable: bool
+    frequencies: list[float]
+    directions: list[np.ndarray]
+
+    def deviations(self, delta0: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """``expm(A t)`` applied to ``delta0`` (``eta`` deviation), with the linearised pose;
+        shape ``(len(times), 2n+6)`` in the order ``eta, x - t, y, beta``."""
+        return linear_reference(self.A, delta0, times)
+
+
+def linearise(b: float, l: float, n_links: int, k: list[float]) -> Linearisation:
+    """The coast's linearisation; one direction per complex pair ``+-i omega`` (the real part of
+    its eigenvector, or the imaginary part if that vanishes), scaled to a largest entry of 1."""
+    data = coast_data(b, l, n_links)
+    A = jacobian(data, k)
+    verdict = analyse(A, data.accuracy)
+    values, vectors = np.linalg.eig(A)
+    frequencies, directions = [], []
+    for i in np.argsort(values.imag):
+        if values[i].imag <= 1e-9:
+            continue  # keep one of each pair, and no real modes
+        v = vectors[:, i]
+        d = v.real if np.max(np.abs(v.real)) >= 0.1 * np.max(np.abs(v)) else v.imag
+        frequencies.append(float(values[i].imag))
+        directions.append(d / d[np.argmax(np.abs(d))])
+    return Linearisation(A, verdict.stable, frequencies, directions)
+
+
+def describe() -> str:
+    """Which core computes the reference: its folder and source digest (shown in every report)."""
+    import swimmer
+    from swimmer.inertia_model import SOURCE_DIGEST
+
+    return f"swimmer {swimmer.__version__} from {Path(swimmer.__file__).parent} (sources {SOURCE_DIGEST})"
+
+
+def contact_angle(b: float, l: float) -> float:
+    """Hinge angle (rad) at which neighbouring links touch (the core's geometry)."""
+    return _contact_angle(b, l)
+
+
+def paper_verdicts(l: float) -> dict[tuple[float, float], bool]:
+    """Linear verdicts for the paper's two-link runs, keyed by ``(b, k)``."""
+    from .scenarios import PAPER_B, PAPER_K
+
+    out = {}
+    for b in PAPER_B:
+        data = coast_data(b, l, 2)
+        for k in PAPER_K:
+            out[(b, k)] = analyse(jacobian(data, [k]), data.accuracy).stable
+    return out

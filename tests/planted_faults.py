@@ -1,0 +1,48 @@
+"""Deliberately broken variants of the physics core, to show that the harness catches them.
+
+Each fault is a text substitution in one file of a copy of the ``swimmer`` package; the FMU built
+from that copy must fail ``harness validate``, and ``CAUGHT_BY`` names the check expected to fail.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import swimmer
+
+FAULTS = {
+    "flipped Kirchhoff moment": (
+        "dynamics.py", "force[2] += v * g[0] - u * g[1]", "force[2] -= v * g[0] - u * g[1]"),
+    "missing dM/dTheta term": (
+        "dynamics.py", "force[3:] += 0.5 * (dM_zeta @ zeta) - self.k * theta", "force[3:] += -self.k * theta"),
+    "isolated-ellipse added mass": (
+        "added_mass/bie.py",
+        "            dx = points_f[j, None, :, 0] - x[:, None, 0]  # y - x, shape (nodes, fine)\n",
+        "            D[rows, cols], rhs[rows, modes] = 0.0, 0.0  # planted fault: links do not see each other\n"
+        "            continue\n"),
+    "too-loose integrator": (
+        "simulate.py", "rtol=self.rtol, atol=ATOL_RATIO * self.rtol)", "rtol=1e-6, atol=1e-8)"),
+}
+
+#: the check (name prefix) each fault must fail
+CAUGHT_BY = {
+    "flipped Kirchhoff moment": "conservation: energy",
+    "missing dM/dTheta term": "conservation: energy",
+    "isolated-ellipse added mass": "linearised reference",
+    "too-loose integrator": "conservation: energy",
+}
+
+
+def broken_core(fault: str, folder: Path) -> Path:
+    """A copy of the core in ``folder/swimmer`` with ``fault`` planted; its path."""
+    relative, old, new = FAULTS[fault]
+    core = folder / "swimmer"
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copytree(Path(swimmer.__file__).parent, core, ignore=shutil.ignore_patterns("__pycache__"))
+    path = core / relative
+    text = path.read_text()
+    if text.count(old) != 1:
+        raise AssertionError(f"the text to break for {fault!r} occurs {text.count(old)} times in {relative}")
+    path.write_text(text.replace(old, new))
+    return core

@@ -1,0 +1,137 @@
+"""The validation harness: it passes the built FMUs, catches every planted fault (naming the check
+that caught it), and turns bad input into a clear message and a non-zero exit."""
+
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from planted_faults import CAUGHT_BY, FAULTS, broken_core
+from swimmer_fmu.build import build_fmu
+
+HARNESS = [sys.executable, "-m", "harness.cli", "validate"]
+
+
+def harness(*args, cwd, timeout=900) -> subprocess.CompletedProcess:
+    return subprocess.run([*HARNESS, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def test_harness_passes_the_three_fmus_and_writes_its_reports(fmus, tmp_path):
+    run = harness(fmus[1], fmus[2], fmus[3], "--json", tmp_path / "report.json", "--html", tmp_path / "html",
+                  "--quiet", cwd=tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "summary: Swimmer1 PASS, Swimmer2 PASS, Swimmer3 PASS" in run.stdout
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert set(report) == {"Swimmer1", "Swimmer2", "Swimmer3"}
+    for model, entry in report.items():
+        assert entry["passed"] is True
+        for check in entry["checks"]:
+            assert {"check", "figure", "threshold", "passed", "status", "note"} <= set(check)
+            assert check["status"] == "pass", (model, check)
+        names = " ".join(c["check"] for c in entry["checks"])
+        for family in ("conservation: energy", "conservation: linear momentum", "conservation: angular momentum",
+                       "linearised reference", "symmetry", "communication steps", "state saved and restored"):
+            assert family in names, (model, family)
+    linear = [c for c in report["Swimmer3"]["checks"] if c["check"].startswith("linearised")]
+    assert len(linear) == 3 and all(3.9 < c["figure"] < 4.1 for c in linear)  # O(eps^2), three modes
+    paper = [c for c in report["Swimmer2"]["checks"] if c["check"].startswith("paper run")]
+    assert len(paper) == 6 and all("linear: " in c["note"] and "nonlinear: " in c["note"] for c in paper)
+    for model in report:
+        page = (tmp_path / "html" / model / "index.html").read_text()
+        assert "PASS" in page and "<table>" in page
+        for png in ("trajectory.png", "angles.png", "energy.png", "linear_error.png"):
+            assert (tmp_path / "html" / model / png).stat().st_size > 5000
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_harness_catches_a_planted_fault(tmp_path, fault):
+    """An FMU built from a broken copy of the core fails, and the expected check is among the
+    failures. The short timeout only bounds the time of runs that the fault makes slow."""
+    fmu = build_fmu(2, tmp_path / "dist", core=broken_core(fault, tmp_path / "variant"))
+    run = harness(fmu, "--json", tmp_path / "report.json", "--timeout", "5", "--quiet", cwd=_clean(tmp_path))
+    assert run.returncode == 1, run.stdout + run.stderr
+    report = json.loads((tmp_path / "report.json").read_text())["Swimmer2"]
+    failed = [c["check"] for c in report["checks"] if c["passed"] is False]
+    assert any(name.startswith(CAUGHT_BY[fault]) for name in failed), failed
+    assert "Swimmer2: FAIL" in run.stdout
+
+
+def _assert_clear_failure(run: subprocess.CompletedProcess, *phrases: str) -> None:
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert "Traceback" not in run.stderr and "harness: error:" in run.stderr
+    for phrase in phrases:
+        assert phrase in run.stderr, run.stderr
+
+
+def test_a_file_that_is_not_an_fmu(tmp_path):
+    text = tmp_path / "notes.fmu"
+    text.write_text("not an archive")
+    _assert_clear_failure(harness(text, cwd=tmp_path), "not an FMU (an FMU is a zip archive")
+    empty = tmp_path / "empty.fmu"
+    with zipfile.ZipFile(empty, "w") as z:
+        z.writestr("hello.txt", "no model description")
+    _assert_clear_failure(harness(empty, cwd=tmp_path), "cannot read its modelDescription.xml")
+    _assert_clear_failure(harness(tmp_path / "missing.fmu", cwd=tmp_path), "no such file")
+
+
+OTHER_SLAVE = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class Pendulum(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.angle, self.b = 0.0, 1.0
+        self.register_variable(Real("angle", causality=Fmi2Causality.output))
+        self.register_variable(Real("b", causality=Fmi2Causality.parameter, variability="fixed"))
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+
+def test_an_fmu_without_the_swimmer_variables(tmp_path):
+    script = tmp_path / "Pendulum.py"
+    script.write_text(OTHER_SLAVE)
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(tmp_path)],
+                   cwd=tmp_path, check=True, capture_output=True)
+    _assert_clear_failure(harness(tmp_path / "Pendulum.fmu", cwd=tmp_path),
+                          "lacks variables of the swimmer interface: l, rtol, x_start", "u, v, Omega, E")
+
+
+def _clean(tmp_path) -> Path:
+    """A working directory with nothing importable in it (``python -m`` puts it on ``sys.path``:
+    a ``swimmer`` folder there would replace the harness's own reference model)."""
+    folder = tmp_path / "cwd"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+def _variant(tmp_path, file: str, old: str, new: str) -> Path:
+    core = broken_core("too-loose integrator", tmp_path / "variant")  # any copy; then the change under test
+    path = core / file
+    text = path.read_text()
+    assert text.count(old) == 1
+    path.write_text(text.replace(old, new))
+    return build_fmu(2, tmp_path / "dist", core=core)
+
+
+def test_an_fmu_that_fails_to_instantiate_shows_why(fmus, tmp_path):
+    """A module missing from the FMU's resources: found only when the FMU is instantiated."""
+    broken = tmp_path / "Swimmer2.fmu"
+    with zipfile.ZipFile(fmus[2]) as source, zipfile.ZipFile(broken, "w") as target:
+        for item in source.infolist():
+            if item.filename != "resources/swimmer/geometry.py":
+                target.writestr(item, source.read(item.filename))
+    _assert_clear_failure(harness(broken, "--quiet", cwd=tmp_path), "the FMU could not run", "fmi2Instantiate",
+                          "swimmer.geometry")
+
+
+def test_an_fmu_that_hangs_is_stopped(tmp_path):
+    fmu = _variant(tmp_path, "simulate.py", "        t_end = float(t_end)\n",
+                   "        import time\n        time.sleep(3600)\n        t_end = float(t_end)\n")
+    run = harness(fmu, "--timeout", "3", "--quiet", cwd=_clean(tmp_path), timeout=300)
+    _assert_clear_failure(run, "did not return within 13 s (the FMU hangs); the process was killed")
