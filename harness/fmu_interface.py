@@ -51,7 +51,7 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
         Not a file, not a zip archive, no model description, not co-simulation, or variables
         missing (all of them are named).
     """
-    path = Path(path)
+    path = Path(path).resolve()  # the scenarios run in other working directories
     if not path.is_file():
         raise InterfaceError(f"{path}: no such file")
     if not zipfile.is_zipfile(path):
