@@ -99,7 +99,7 @@ def figures(report: Report, folder: Path) -> list[tuple[str, str]]:
                     ax.semilogy(run["time"][1:], err[1:] / eps**2, style, lw=0.8,
                                 label=f"mode {mode + 1}, eps={eps:g}")
         ax.set(xlabel="t / (a/U)", ylabel="|nonlinear - linear| / eps^2",
-               title="Error against the linearised model, scaled by eps^2 (curves coincide: O(eps^2))")
+               title="Error against expm(A t), scaled by eps^2")
         ax.legend(fontsize=7)
         out.append(("Deviation from expm(A t): scaled by eps^2 the two amplitudes' curves coincide",
                     _save(fig, folder / "linear_error.png")))
