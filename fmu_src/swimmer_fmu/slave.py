@@ -5,6 +5,8 @@ One class serves every chain length; ``build.py`` generates a two-line subclass 
 ``exit_initialization_mode`` builds a ``swimmer.Swimmer`` and a ``swimmer.simulate.Stepper``,
 ``do_step`` advances that one trajectory to the end of the communication step (so the results do
 not depend on the steps a host chooses), and the FMU state is the stepper's whole snapshot.
+The outputs that cost most per step (energies, momenta, link poses) are computed for the host's
+coming communication points inside the integrator's current step in one batch (``_look_ahead``).
 
 Errors. pythonfmu 0.7.0 turns any exception in a slave method into ``fmi2Fatal`` and has no way
 to return ``fmi2Error``; returning ``False`` from ``do_step`` gives ``fmi2Discard``, which fmpy's
@@ -316,6 +318,13 @@ class SwimmerSlave(Fmi2Slave):
         """
         if not self.resources:
             return
+        for name, module in list(sys.modules.items()):  # every submodule from the same copy
+            top, file = name.partition(".")[0], getattr(module, "__file__", None)
+            if top in _LOADED and file and not Path(file).resolve().is_relative_to(_LOADED[top][0].resolve()):
+                message = (f"module {name} was loaded from {file}, outside this FMU's copy of {top} "
+                           f"({_LOADED[top][0]}): the FMU is incomplete, or another installation filled a gap")
+                print(f"{type(self).__name__}: error: {message}", file=sys.stderr, flush=True)
+                raise SwimmerFMUError(message)
         for name, (loaded, digest) in _LOADED.items():
             bundled = Path(self.resources) / name
             if bundled.is_dir() and loaded != bundled and digest != _tree_digest(bundled):
