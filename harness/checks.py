@@ -24,6 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swimmer.geometry import body_length
+from swimmer.simulate import drift
+
 from .fmu_interface import SwimmerFMU
 from .reference import Linearisation
 from .scenarios import EPSILONS, SHIFTED_POSE, Outcome
@@ -60,13 +63,9 @@ def _incomplete(name: str, outcome: Outcome, threshold: str) -> Check:
 
 
 def drifts(outcome: Outcome, fmu: SwimmerFMU) -> dict[str, float]:
-    """Largest relative drifts of ``E``, ``p`` and ``h`` over the run (see the module docstring)."""
-    E, px, py, h = outcome["E"], outcome["px"], outcome["py"], outcome["h"]
-    p0 = math.hypot(px[0], py[0]) or 1.0
-    length = 2 * fmu.n * fmu.l + 2
-    return {"E": float(np.max(np.abs(E - E[0])) / (abs(E[0]) or 1.0)),
-            "p": float(np.max(np.hypot(px - px[0], py - py[0])) / p0),
-            "h": float(np.max(np.abs(h - h[0])) / (p0 * length))}
+    """Largest relative drifts of ``E``, ``p`` and ``h`` over the run (see the module docstring),
+    by the core's definition (``swimmer.simulate.drift``)."""
+    return drift(outcome["E"], outcome["px"], outcome["py"], outcome["h"], body_length(fmu.n_links, fmu.l))
 
 
 def conservation(outcome: Outcome, fmu: SwimmerFMU, label: str) -> list[Check]:

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from swimmer import geometry
 from swimmer.dynamics import Swimmer
 from swimmer.simulate import SimulationError, Stepper, simulate
 
@@ -17,7 +18,7 @@ PAPER_RUNS = [(b, k) for b in (0.1, 0.2) for k in (0.2, 0.35, 0.5)]
 
 
 def body_length(swimmer):
-    return 2.0 * swimmer.n * swimmer.l + 2.0
+    return geometry.body_length(swimmer.n + 1, swimmer.l)
 
 
 def rigid_lambda_squared(b):

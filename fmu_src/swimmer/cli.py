@@ -29,7 +29,7 @@ import numpy as np
 from . import linear, maps, plots
 from .added_mass import Method
 from .dynamics import Swimmer
-from .geometry import A
+from .geometry import body_length
 from .params import (
     MAX_LINKS,
     RTOL_RANGE,
@@ -100,11 +100,6 @@ class RunSummary:
         row["max_abs_beta"] = f"{self.max_abs_beta:.17g}"
         row.update({f"drift_{name}": f"{value:.6g}" for name, value in self.drift.items()})
         return row
-
-
-def body_length(n_links: int, l: float) -> float:
-    """Tip-to-tip length of the straight chain, ``2 (N - 1) l + 2 a``: the lever arm of the ``h`` drift."""
-    return 2.0 * (n_links - 1) * l + 2.0 * A
 
 
 def summarise(swimmer: Swimmer, traj: Trajectory, seconds: float, message: str | None = None) -> RunSummary:

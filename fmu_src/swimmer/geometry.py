@@ -66,6 +66,11 @@ def link_poses(theta, l: float, pose) -> list[tuple[float, float, float]]:
     return out
 
 
+def body_length(n_links: int, l: float) -> float:
+    """Tip-to-tip length of the straight chain, ``2 (N - 1) l + 2 a``: the lever arm of the ``h`` drift."""
+    return 2.0 * (n_links - 1) * l + 2.0 * A
+
+
 def centre_jacobian(theta: np.ndarray, l: float) -> np.ndarray:
     """Derivatives ``d r_j / d theta_k`` of the centres, shape ``(N, 2, n)``.
 

@@ -52,17 +52,17 @@ CONTACT_MARGIN = 0.8  #: default half-width, as a fraction of the contact-free b
 CACHE_FORMAT = 1  #: bump when the surrogate's construction changes, to invalidate caches
 
 
-def _source_digest() -> str:
-    """SHA-256 of this package's sources: part of every cache key, so that cached results never
-    outlive the code that computed them (another version, a modified copy)."""
+def tree_digest(folder: Path) -> str:
+    """SHA-256 (hex) of the Python sources under ``folder``, their names and contents."""
     digest = hashlib.sha256()
-    package = Path(__file__).resolve().parent
-    for path in sorted(package.rglob("*.py")):
-        digest.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()[:16]
+    for path in sorted(folder.rglob("*.py")):
+        digest.update(path.relative_to(folder).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
 
 
-SOURCE_DIGEST = _source_digest()
+#: this package's sources: part of every cache key, so that cached results never outlive the
+#: code that computed them (another version, a modified copy)
+SOURCE_DIGEST = tree_digest(Path(__file__).resolve().parent)[:16]
 
 
 class OutsideDomainError(ValueError):

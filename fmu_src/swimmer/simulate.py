@@ -87,13 +87,20 @@ class Trajectory:
         relative to ``|p(0)|``, angular momentum relative to ``|p(0)| * body_length``. A zero
         reference (a body at rest, or with no net momentum) leaves that drift absolute."""
         c = self.conserved
-        p0 = math.hypot(c.px[0], c.py[0]) or 1.0
-        e0 = abs(c.E[0]) or 1.0
-        return {
-            "E": float(np.max(np.abs(c.E - c.E[0])) / e0),
-            "p": float(np.max(np.hypot(c.px - c.px[0], c.py - c.py[0])) / p0),
-            "h": float(np.max(np.abs(c.h - c.h[0])) / (p0 * body_length)),
-        }
+        return drift(c.E, c.px, c.py, c.h, body_length)
+
+
+def drift(E, px, py, h, body_length: float) -> dict[str, float]:
+    """Largest deviations of the sampled ``E, px, py, h`` (arrays) from their first values, scaled
+    as ``Trajectory.drift`` says; the one definition, shared with the validation harness."""
+    E, px, py, h = (np.asarray(v, dtype=float) for v in (E, px, py, h))
+    p0 = math.hypot(px[0], py[0]) or 1.0
+    e0 = abs(E[0]) or 1.0
+    return {
+        "E": float(np.max(np.abs(E - E[0])) / e0),
+        "p": float(np.max(np.hypot(px - px[0], py - py[0])) / p0),
+        "h": float(np.max(np.abs(h - h[0])) / (p0 * body_length)),
+    }
 
 
 class Stepper:
@@ -134,12 +141,13 @@ class Stepper:
         self._interpolated: tuple = (None, {})  # (interpolant, {time: state}) of the last interpolate
 
     def _absolute(self, relative: np.ndarray) -> np.ndarray:
-        """The state with its pose mapped from the initial pose's frame back to the inertial one."""
+        """The state (or rows of states) with the pose mapped from the initial pose's frame back to
+        the inertial one (element-wise, so a row gets the same bits alone or in a batch)."""
         x0, y0, beta0 = self._origin
         c, s = math.cos(beta0), math.sin(beta0)
         out = relative.copy()
-        dx, dy, dbeta = relative[-3:]
-        out[-3:] = (x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta)
+        dx, dy, dbeta = relative[..., -3], relative[..., -2], relative[..., -1]
+        out[..., -3], out[..., -2], out[..., -1] = x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta
         return out
 
     @property
@@ -158,12 +166,7 @@ class Stepper:
         times = np.asarray(times, dtype=float)
         if self._dense is None or times.size == 0 or times.min() < self._dense.t_old or times.max() > self.step_end:
             raise ValueError(f"interpolate serves times within the last step [{self.t}, {self.step_end}]")
-        relative = self._dense(times).T
-        x0, y0, beta0 = self._origin
-        c, s = math.cos(beta0), math.sin(beta0)
-        out = relative.copy()
-        dx, dy, dbeta = relative[:, -3], relative[:, -2], relative[:, -1]
-        out[:, -3], out[:, -2], out[:, -1] = x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta
+        out = self._absolute(self._dense(times).T)
         self._interpolated = (self._dense, dict(zip(times.tolist(), out, strict=True)))  # advance reuses them
         return out
 
