@@ -20,7 +20,6 @@ standard error. The instance stays usable: ``fmi2Reset``, ``fmi2SetFMUstate`` an
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import math
 import os
@@ -37,6 +36,7 @@ from pythonfmu.enums import Fmi2Status  # noqa: E402
 import swimmer  # noqa: E402
 from swimmer.dynamics import Swimmer  # noqa: E402
 from swimmer.geometry import link_poses  # noqa: E402
+from swimmer.inertia_model import tree_digest  # noqa: E402
 from swimmer.simulate import SimulationError, Stepper  # noqa: E402
 
 from . import interface  # noqa: E402
@@ -55,17 +55,9 @@ class SwimmerFMUError(RuntimeError):
     """A failed FMI call; the message says what happened."""
 
 
-def _tree_digest(folder: Path) -> str:
-    """SHA-256 of the Python sources under ``folder`` (names and contents)."""
-    digest = hashlib.sha256()
-    for path in sorted(folder.rglob("*.py")):
-        digest.update(path.relative_to(folder).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()
-
-
 # the code this process runs, fingerprinted when it was imported (its folder may since have been
 # deleted: fmpy extracts an FMU to a temporary folder and removes it after each simulate_fmu)
-_LOADED = {package.__name__: (Path(package.__file__).parent, _tree_digest(Path(package.__file__).parent))
+_LOADED = {package.__name__: (Path(package.__file__).parent, tree_digest(Path(package.__file__).parent))
            for package in (swimmer, sys.modules[__package__])}
 
 
@@ -268,20 +260,22 @@ class SwimmerSlave(Fmi2Slave):
             self._show(stepper.y)
             return
         states = stepper.interpolate(times)
-        c, n = self._swimmer.conserved(states), self.N_LINKS - 1
-        columns = np.column_stack((states[:, 2 * n + 3 :], states[:, : 2 * n + 3], c.E, c.T_body, c.T_fluid, c.V,
-                                   c.px, c.py, c.h))
-        rows = [row + [value for link in link_poses(state[3 : 3 + n], self._swimmer.l, state[2 * n + 3 :])
-                       for value in link] for row, state in zip(columns.tolist(), states, strict=True)]
+        conserved = np.column_stack(list(vars(self._swimmer.conserved(states)).values())).tolist()
+        rows = [self._row(y, c) for y, c in zip(states, conserved, strict=True)]
         self._ahead = {t: (state, row) for t, state, row in zip(times[1:], states[1:].tolist(), rows[1:], strict=True)}
         self._values = rows[0]
 
     def _show(self, y: np.ndarray) -> None:
         """Fill the outputs from the full state ``y`` (see ``swimmer.dynamics``)."""
-        n, c = self.N_LINKS - 1, self._swimmer.conserved(y)
+        self._values = self._row(y, list(vars(self._swimmer.conserved(y)).values()))
+
+    def _row(self, y: np.ndarray, conserved: list[float]) -> list[float]:
+        """The outputs in ``interface.outputs`` order from a full state and its ``E, T_body,
+        T_fluid, V, px, py, h`` (the fields of ``swimmer.dynamics.Conserved``, in that order)."""
+        n = self.N_LINKS - 1
         links = link_poses(y[3 : 3 + n], self._swimmer.l, y[2 * n + 3 :])
-        self._values = [*y[2 * n + 3 :], *y[: 2 * n + 3], c.E, c.T_body, c.T_fluid, c.V, c.px, c.py, c.h,
-                        *(value for link in links for value in link)]
+        return [*y[2 * n + 3 :].tolist(), *y[: 2 * n + 3].tolist(), *conserved,
+                *(value for link in links for value in link)]
 
     # -- errors and logs ------------------------------------------------------------------------
 
@@ -316,20 +310,22 @@ class SwimmerSlave(Fmi2Slave):
         ``swimmer_fmu`` decides the code for all. Equal code is harmless; different code (another
         version, a deliberately broken variant) would run silently under this FMU's name.
         """
-        if not self.resources:
-            return
+        problem = self._foreign_code() if self.resources else None
+        if problem is not None:
+            print(f"{type(self).__name__}: error: {problem}", file=sys.stderr, flush=True)
+            raise SwimmerFMUError(problem)
+
+    def _foreign_code(self) -> str | None:
+        """What in this process is not this FMU's code (``None`` if all is)."""
         for name, module in list(sys.modules.items()):  # every submodule from the same copy
             top, file = name.partition(".")[0], getattr(module, "__file__", None)
             if top in _LOADED and file and not Path(file).resolve().is_relative_to(_LOADED[top][0].resolve()):
-                message = (f"module {name} was loaded from {file}, outside this FMU's copy of {top} "
-                           f"({_LOADED[top][0]}): the FMU is incomplete, or another installation filled a gap")
-                print(f"{type(self).__name__}: error: {message}", file=sys.stderr, flush=True)
-                raise SwimmerFMUError(message)
+                return (f"module {name} was loaded from {file}, outside this FMU's copy of {top} "
+                        f"({_LOADED[top][0]}): the FMU is incomplete, or another installation filled a gap")
         for name, (loaded, digest) in _LOADED.items():
             bundled = Path(self.resources) / name
-            if bundled.is_dir() and loaded != bundled and digest != _tree_digest(bundled):
-                message = (f"this process already runs a different version of package {name!r} "
-                           f"(from {loaded}), and Python cannot load this FMU's own copy ({bundled}) beside it; "
-                           "run each FMU in its own process")
-                print(f"{type(self).__name__}: error: {message}", file=sys.stderr, flush=True)
-                raise SwimmerFMUError(message)
+            if bundled.is_dir() and loaded != bundled and digest != tree_digest(bundled):
+                return (f"this process already runs a different version of package {name!r} "
+                        f"(from {loaded}), and Python cannot load this FMU's own copy ({bundled}) beside it; "
+                        "run each FMU in its own process")
+        return None
