@@ -12,6 +12,8 @@ import numpy as np
 from swimmer.geometry import contact_angle as _contact_angle
 from swimmer.linear import analyse, coast_data, jacobian, linear_reference
 
+from .scenarios import PAPER_B, PAPER_K
+
 
 @dataclass(frozen=True)
 class Linearisation:
@@ -61,8 +63,6 @@ def contact_angle(b: float, l: float) -> float:
 
 def paper_verdicts(l: float) -> dict[tuple[float, float], bool]:
     """Linear verdicts for the paper's two-link runs, keyed by ``(b, k)``."""
-    from .scenarios import PAPER_B, PAPER_K
-
     out = {}
     for b in PAPER_B:
         data = coast_data(b, l, 2)

@@ -10,6 +10,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from swimmer import plots
+from swimmer.dynamics import Conserved
+from swimmer.simulate import Trajectory
+
 from .checks import linear_error
 from .scenarios import EPSILONS
 from .validate import Report
@@ -70,22 +74,14 @@ def figures(report: Report, folder: Path) -> list[tuple[str, str]]:
         out.append(("Trajectory of the link centres, with the chain drawn at eight times",
                     _save(fig, folder / "trajectory.png")))
 
-        fig = Figure(figsize=(6.5, 3.5))
-        ax = fig.add_subplot()
-        ax.plot(t, base["beta"], label="beta")
-        for i in range(1, fmu.n + 1):
-            ax.plot(t, base[f"theta{i}"], label=f"theta{i}")
-        ax.set(xlabel="t / (a/U)", ylabel="rad", title="Orientation and shape angles (base run)")
-        ax.legend(fontsize=7)
-        out.append(("Angles", _save(fig, folder / "angles.png")))
-
-        fig = Figure(figsize=(6.5, 3.5))
-        ax = fig.add_subplot()
-        for name in ("T_body", "T_fluid", "V", "E"):
-            ax.plot(t, base[name], label=name)
-        ax.set(xlabel="t / (a/U)", ylabel="energy / (rho pi a^2 U^2)", title="Energy exchange (base run)")
-        ax.legend(fontsize=7)
-        out.append(("Energy exchange between the body, the fluid and the springs", _save(fig, folder / "energy.png")))
+        # the core's figures of a run, drawn from the FMU's outputs
+        run = Trajectory(t, np.column_stack([base[name] for name in fmu.state_names]),
+                         Conserved(*(base[name] for name in ("E", "T_body", "T_fluid", "V", "px", "py", "h"))),
+                         fmu.n, 0)
+        title = f"{fmu.model_name}: base run"
+        out.append(("Orientation and shape angles", plots.plot_angles(run, folder / "angles.png", title).name))
+        out.append(("Energy exchange between the body, the fluid and the springs, and the relative error of E",
+                    plots.plot_energy(run, folder / "energy.png", title).name))
 
     lin = report.linearisation
     if lin.directions:

@@ -34,12 +34,18 @@ CAUGHT_BY = {
 }
 
 
-def broken_core(fault: str, folder: Path) -> Path:
-    """A copy of the core in ``folder/swimmer`` with ``fault`` planted; its path."""
-    relative, old, new = FAULTS[fault]
+def core_copy(folder: Path) -> Path:
+    """A copy of the core in ``folder/swimmer``; its path."""
     core = folder / "swimmer"
     folder.mkdir(parents=True, exist_ok=True)
     shutil.copytree(Path(swimmer.__file__).parent, core, ignore=shutil.ignore_patterns("__pycache__"))
+    return core
+
+
+def broken_core(fault: str, folder: Path) -> Path:
+    """A copy of the core in ``folder/swimmer`` with ``fault`` planted; its path."""
+    relative, old, new = FAULTS[fault]
+    core = core_copy(folder)
     path = core / relative
     text = path.read_text()
     if text.count(old) != 1:

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import swimmer
 from conftest import run_python, run_scenario
+from planted_faults import core_copy
 from swimmer.dynamics import Swimmer
 from swimmer.simulate import Stepper, simulate
 from swimmer_fmu import interface
@@ -317,8 +317,7 @@ print(json.dumps(out))
 def test_fmus_share_one_process_and_refuse_a_different_core(fmus, tmp_path):
     """Swimmer2 and Swimmer3 bundle the same code: they run side by side. An FMU built from a
     different core is refused (Python would otherwise run the first FMU's core under its name)."""
-    variant = tmp_path / "core_variant"
-    shutil.copytree(Path(swimmer.__file__).parent, variant, ignore=shutil.ignore_patterns("__pycache__"))
+    variant = core_copy(tmp_path / "variant")
     with open(variant / "params.py", "a") as f:
         f.write("\n# a different build of the core\n")
     other = build_fmu(2, tmp_path / "variant", core=variant)

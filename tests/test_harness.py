@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from planted_faults import CAUGHT_BY, FAULTS, broken_core
+from planted_faults import CAUGHT_BY, FAULTS, broken_core, core_copy
 from swimmer_fmu.build import build_fmu
 
 HARNESS = [sys.executable, "-m", "harness.cli", "validate"]
@@ -111,7 +111,7 @@ def _clean(tmp_path) -> Path:
 
 
 def _variant(tmp_path, file: str, old: str, new: str) -> Path:
-    core = broken_core("too-loose integrator", tmp_path / "variant")  # any copy; then the change under test
+    core = core_copy(tmp_path / "variant")
     path = core / file
     text = path.read_text()
     assert text.count(old) == 1
