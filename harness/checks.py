@@ -170,6 +170,18 @@ def state(outcome: Outcome) -> list[Check]:
     return out
 
 
+def clean_exits(outcomes: list[Outcome]) -> Check:
+    """Every scenario's host process (an fmpy host in a fresh process) exited with status 0. A
+    process that crashes after its work is done fails a host that checks exit codes (CI jobs,
+    batch tools, the FMI Compliance Checker), so this check does not forgive it."""
+    finished = [o for o in outcomes if o.result is not None]
+    clean = sum(o.exit_code == 0 for o in finished)
+    codes = sorted({o.exit_code for o in finished if o.exit_code != 0})
+    return Check("the host process exits cleanly", "all", float(clean), f"== {len(finished)} (all runs)",
+                 clean == len(finished), f"{clean} of {len(finished)} processes exited with status 0"
+                 + (f"; exit codes {codes}" if codes else ""))
+
+
 def bounded(outcome: Outcome) -> tuple[bool, float]:
     """Nonlinear verdict of a two-link run: did ``|theta1|`` stay bounded (growth ratio, see ``GROWTH``)?"""
     t, theta = outcome["time"], np.abs(outcome["theta1"])

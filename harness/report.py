@@ -11,7 +11,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from swimmer import plots
-from swimmer.dynamics import Conserved
 from swimmer.simulate import Trajectory
 
 from .checks import linear_error
@@ -75,9 +74,7 @@ def figures(report: Report, folder: Path) -> list[tuple[str, str]]:
                     _save(fig, folder / "trajectory.png")))
 
         # the core's figures of a run, drawn from the FMU's outputs
-        run = Trajectory(t, np.column_stack([base[name] for name in fmu.state_names]),
-                         Conserved(*(base[name] for name in ("E", "T_body", "T_fluid", "V", "px", "py", "h"))),
-                         fmu.n, 0)
+        run = Trajectory.from_columns({"time": t, **base.result["values"]}, fmu.n)
         title = f"{fmu.model_name}: base run"
         out.append(("Orientation and shape angles", plots.plot_angles(run, folder / "angles.png", title).name))
         out.append(("Energy exchange between the body, the fluid and the springs, and the relative error of E",

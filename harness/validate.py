@@ -101,11 +101,7 @@ def validate(path, b: float | None = None, k: list[float] | None = None, timeout
     found += checks.state(outcomes["state"])
     for (pb, pk), stable in verdicts.items():
         found.append(checks.paper(outcomes[f"paper/b={pb:g}/k={pk:g}"], fmu, stable))
+    found.append(checks.clean_exits(list(outcomes.values())))
     timings["total"] = time.perf_counter() - started
-    crashed = [o for o in outcomes.values() if o.exit_code != 0]
     notes = []
-    if crashed:
-        codes = sorted({o.exit_code for o in crashed})
-        notes.append(f"{len(crashed)} of {len(outcomes)} runs' processes crashed at exit (code {codes}) after "
-                     "writing complete results, in the FMU's interpreter teardown (pythonfmu 0.7.0; see the README)")
     return Report(fmu, b, k, found, outcomes, lin, timings, notes, describe())

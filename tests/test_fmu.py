@@ -8,6 +8,8 @@ FMUs share the interpreter's modules, and this test process has the core importe
 import json
 import math
 import shutil
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -32,7 +34,8 @@ def model_description(path) -> ET.Element:
 
 def core_columns(n_links: int) -> list[str]:
     n = n_links - 1
-    return CORE_COLUMNS + [f"theta{i}" for i in range(1, n + 1)] + [f"dtheta{i}" for i in range(1, n + 1)]
+    columns = [c for c in CORE_COLUMNS if n or c != "V"]  # one link: no spring
+    return columns + [f"theta{i}" for i in range(1, n + 1)] + [f"dtheta{i}" for i in range(1, n + 1)]
 
 
 def max_difference(result: dict, columns: dict, names) -> float:
@@ -58,16 +61,30 @@ def test_fmu_validates_and_declares_the_interface(fmus, n_links):
     names = [v.get("name") for v in variables]
     assert names == [v.name for v in interface.parameters(n_links)] + [v.name for v in interface.outputs(n_links)]
     n = n_links - 1
-    expected = {"b", "l", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start",
-                "x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "V", "px", "py", "h"}
+    expected = {"b", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start",
+                "x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "px", "py", "h"}
     expected |= {f"{p}{i}{s}" for i in range(1, n + 1) for p, s in (("k", ""), ("theta", ""), ("dtheta", ""),
                                                                     ("theta", "_start"), ("dtheta", "_start"))}
     expected |= {f"link{j}_{q}" for j in range(n_links) for q in ("x", "y", "angle")}
-    assert expected <= set(names)
+    expected |= {"l", "V"} if n else set()  # one link: no hinge, no spring
+    assert set(names) == expected | {"added_mass"}
+    units = {u.get("name"): u.find("BaseUnit").attrib for u in root.find("UnitDefinitions")}
+    assert units == {name: ({"rad": str(rad)} if rad else {}) for name, rad in interface.UNITS.items()}
+    declared = {v.name: v for v in interface.parameters(n_links) + interface.outputs(n_links)}
     for var in variables:
-        assert len(var.get("description", "")) > 10, var.get("name")
+        name, real = var.get("name"), var.find("Real")
+        assert len(var.get("description", "")) > 10, name
         if var.get("causality") == "parameter":
-            assert var.get("variability") == "fixed"
+            assert var.get("variability") == "fixed" and var.get("initial") == "exact", name
+        else:
+            assert var.get("initial") == "calculated" and var.find("Real").get("start") is None, name
+        if real is not None:
+            assert real.get("unit") in units, name
+            for bound in ("min", "max"):
+                value = getattr(declared[name], bound)
+                assert (real.get(bound) is None) if value is None else float(real.get(bound)) == value, name
+        if n == 0:
+            assert "hinge" not in var.get("description"), name
     u_start = next(v for v in variables if v.get("name") == "u_start")
     assert float(u_start.find("Real").get("start")) == 1.0
     outputs = [i for i, v in enumerate(variables, start=1) if v.get("causality") == "output"]
@@ -76,15 +93,41 @@ def test_fmu_validates_and_declares_the_interface(fmus, n_links):
         assert [int(u.get("index")) for u in structure.find(section)] == outputs
 
 
-def test_fmu_bundles_its_code_and_documentation(fmus):
-    with zipfile.ZipFile(fmus[2]) as z:
+@pytest.mark.parametrize("n_links", [1, 2])
+def test_fmu_bundles_its_code_and_documentation(fmus, n_links):
+    name = f"Swimmer{n_links}"
+    with zipfile.ZipFile(fmus[n_links]) as z:
         files = set(z.namelist())
         doc = z.read("documentation/index.html").decode()
-    assert {"resources/Swimmer2.py", "resources/swimmer/dynamics.py", "resources/swimmer_fmu/slave.py",
-            "resources/swimmer/added_mass/bie.py", "binaries/linux64/Swimmer2.so"} <= files
-    assert not any("__pycache__" in f for f in files)
-    for needed in ("numpy", "scipy", "LD_PRELOAD", "PYTHONPATH", "libpython", "fmi2Fatal", "swimmer.contact"):
-        assert needed in doc
+        config = z.read("resources/swimmer_fmu.cfg").decode()
+    assert {f"resources/{name}.py", "resources/swimmer/dynamics.py", "resources/swimmer_fmu/slave.py",
+            "resources/swimmer/added_mass/bie.py", f"binaries/linux64/{name}.so",
+            "binaries/linux64/swimmer_fmu_bridge.so", "documentation/reference_result.csv",
+            "documentation/reference_energy.png", "documentation/LICENSE.txt"} <= files
+    assert not any("__pycache__" in f or f.endswith(".c") for f in files)
+    assert f"model={name}\n" in config and f"python={sys.executable}\n" in config
+    for needed in ("numpy", "scipy", "SWIMMER_FMU_PYTHON", sys.executable, "fmi2Error", "swimmer.contact",
+                   "dPx/dt = Omega Py", "counter-clockwise", f"fmpy simulate {name}.fmu --output-interval 0.1"):
+        assert needed in doc, needed
+    assert ("hinge" in doc) == (n_links > 1) and "LD_PRELOAD" in doc  # (that it is not needed)
+
+
+@pytest.mark.parametrize("n_links", [1, 2, 3])
+def test_the_documented_command_reproduces_the_reference_result(fmus, tmp_path, n_links):
+    """The FMU ships the result of its default experiment; the command its documentation gives
+    (fmpy's command line) reproduces it character for character."""
+    fmu = shutil.copy(fmus[n_links], tmp_path)
+    command = ["fmpy", "simulate", Path(fmu).name, "--output-interval", "0.1", "--output-file", "mine.csv"]
+    assert " ".join(command).replace("mine.csv", "reference_result.csv") in \
+        zipfile.ZipFile(fmu).read("documentation/index.html").decode()
+    run = subprocess.run([str(Path(sys.executable).parent / "fmpy"), *command[1:]], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    shipped = zipfile.ZipFile(fmu).read("documentation/reference_result.csv").decode()
+    mine = (tmp_path / "mine.csv").read_text()
+    assert mine == shipped
+    rows = mine.splitlines()
+    assert len(rows) == 802 and rows[-1].startswith("80.0,")
 
 
 # -- agreement with the core -------------------------------------------------------------------
@@ -198,7 +241,7 @@ print(json.dumps(finals))
 def test_reset_and_reinstantiation_many_times_in_one_process(fmus, tmp_path, how):
     run = run_python(LOOP, str(fmus[2]), how, "40", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    finals = json.loads(run.stdout)
+    finals = json.loads(run.stdout.splitlines()[-1])  # (fmpy prints logged errors before)
     assert len(finals) == 40
     assert all(f == finals[0] for f in finals[0::2]) and all(f == finals[1] for f in finals[1::2])
     assert finals[0] != finals[1]  # the parameters set after each reset took effect
@@ -221,17 +264,20 @@ def test_reset_and_reinstantiation_many_times_in_one_process(fmus, tmp_path, how
 def test_bad_parameters_fail_initialisation_with_a_message(fmus, tmp_path, name, value, says):
     result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 1, "start_values": {name: value}}, tmp_path)
     error = result["error"]
-    assert error["call"] == "fmi2ExitInitializationMode" and "fatal" in error["message"]
+    assert error["call"] == "fmi2ExitInitializationMode" and "status 3 (error)" in error["message"]
     logged = [(status, message) for status, category, message in result["log"] if category == "swimmer.parameter"]
     assert len(logged) == 1 and logged[0][0] == "error" and says in logged[0][1]
     assert "error [swimmer.parameter]" in stderr and says in stderr
 
 
-def test_without_debug_logging_the_reason_is_still_on_stderr(fmus, tmp_path):
+def test_without_debug_logging_errors_still_reach_the_log_and_stderr(fmus, tmp_path):
     result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 1, "debug_logging": False,
                                    "start_values": {"k1": -1.0}}, tmp_path)
-    assert result["error"] is not None and result["log"] == []  # pythonfmu forwards nothing
-    assert "Swimmer2 instance" in stderr and "k1 (spring stiffness) must be >= 0" in stderr
+    assert result["error"] is not None
+    assert [(s, c) for s, c, _ in result["log"]] == [("error", "swimmer.parameter")]  # no info messages
+    assert "k1 (spring stiffness) must be >= 0" in result["log"][0][2]
+    assert "Swimmer2 instance 'Swimmer2': error [swimmer.parameter]" in stderr
+    assert "k1 (spring stiffness) must be >= 0" in stderr
 
 
 def test_links_that_touch_end_the_step_with_an_error(fmus, tmp_path):
@@ -290,8 +336,8 @@ fmu.terminate(); fmu.freeInstance()
 def test_after_errors_the_instance_can_be_reset_or_restored(fmus, tmp_path):
     run = run_python(RECOVER, str(fmus[2]), cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    out = json.loads(run.stdout)
-    assert out["statuses"] == [4] * 21  # fmi2Fatal: pythonfmu 0.7.0 maps every exception to it
+    out = json.loads(run.stdout.splitlines()[-1])  # (fmpy prints logged errors before)
+    assert out["statuses"] == [3] * 21  # fmi2Error
     assert "error [swimmer.usage]: fmi2DoStep from t=1.0, but the FMU is at t=0.0" in run.stderr
     swimmer = Swimmer(0.1, [0.35])
     expected = Stepper(swimmer, swimmer.state(theta=[0.1]), 1e-10).advance(1.0)[3]
@@ -323,7 +369,7 @@ def test_fmus_share_one_process_and_refuse_a_different_core(fmus, tmp_path):
     other = build_fmu(2, tmp_path / "variant", core=variant)
     run = run_python(TWO, str(fmus[2]), str(fmus[3]), str(fmus[2]), str(other), cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    out = json.loads(run.stdout)
+    out = json.loads(run.stdout.splitlines()[-1])  # (fmpy prints logged errors before)
     for n in (2, 3):
         (tmp_path / f"alone{n}").mkdir()
         alone, _ = run_scenario({"fmu": fmus[n], "stop_time": 2, "outputs": ["E"]}, tmp_path / f"alone{n}")
@@ -357,7 +403,7 @@ def test_libcosimpy_runs_the_same_fmu_with_the_same_results(fmus, tmp_path):
     names = ["x", "y", "beta", "theta1", "dtheta1", "E", "px", "h"]
     run = run_python(COSIM, str(fmus[2]), ",".join(names), cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    out = json.loads(run.stdout)
+    out = json.loads(run.stdout.splitlines()[-1])  # (fmpy prints logged errors before)
     assert out["ok"] and out["status"] == 2_000_000_000
     result, _ = run_scenario({"fmu": fmus[2], "stop_time": 2, "start_values": {"b": 0.2, "theta1_start": 0.05},
                               "outputs": names}, tmp_path)
@@ -381,39 +427,95 @@ def test_fmpy_command_line_simulates_the_fmu(fmus, tmp_path):
     assert rows[-1, 0] == 2.0 and rows.shape[0] == 201
 
 
-def test_a_c_host_runs_the_fmu_with_libpython_preloaded(fmus, tmp_path):
-    """What a non-Python host needs: LD_PRELOAD of libpython and PYTHONPATH to numpy and scipy."""
-    import os
-    import subprocess
-    import sysconfig
+def compile_c_host(target: Path) -> Path:
+    """The minimal C host of ``tests/data/fmi2_host.c``, compiled to ``target`` with the system's compiler."""
+    source = Path(__file__).parent / "data" / "fmi2_host.c"
+    native = Path(__file__).parent.parent / "fmu_src" / "swimmer_fmu" / "native"
+    subprocess.run(["cc", "-O1", "-I", str(native), "-o", str(target), str(source), "-ldl"], check=True)
+    return target
 
-    import fmpy
-    import numpy
+
+def host_arguments(host: Path, folder: Path, fmu: Path, t_end: float) -> list[str]:
+    """The C host's command line: run the FMU extracted in ``folder`` to ``t_end``, print E and x."""
     from fmpy import read_model_description
 
-    libpython = Path(sysconfig.get_config_var("LIBDIR")) / str(sysconfig.get_config_var("LDLIBRARY"))
-    if shutil.which("gcc") is None or not libpython.is_file() or libpython.suffix != ".so":
-        pytest.skip(f"needs gcc and a shared libpython (found {libpython})")
-    host = tmp_path / "host"
-    subprocess.run(["gcc", "-O1", "-I", str(Path(fmpy.__file__).parent / "c-code"), "-o", str(host),
-                    str(Path(__file__).parent / "data" / "fmi2_host.c"), "-ldl"], check=True)
-    folder = tmp_path / "fmu"
-    with zipfile.ZipFile(fmus[2]) as z:
-        z.extractall(folder)
-    md = read_model_description(str(fmus[2]))
+    md = read_model_description(str(fmu))
     refs = {v.name: v.valueReference for v in md.modelVariables}
-    args = [str(host), str(folder), "Swimmer2", md.guid, "1.0", str(refs["E"]), str(refs["theta1"])]
-    bare = subprocess.run(args, capture_output=True, text=True, timeout=120)
-    assert "undefined symbol" in bare.stdout  # the FMU's library does not link libpython
-    env = dict(os.environ, LD_PRELOAD=str(libpython), PYTHONPATH=str(Path(numpy.__file__).parent.parent))
-    run = subprocess.run(args, capture_output=True, text=True, timeout=300, env=env)
+    return [str(host), str(folder), md.coSimulation.modelIdentifier, md.guid, str(t_end), str(refs["E"]),
+            str(refs["x"])]
+
+
+@pytest.fixture(scope="module")
+def c_host(fmus, tmp_path_factory):
+    """``{n_links: command line}`` of the C host for each FMU, extracted to a folder of its own."""
+    folder = tmp_path_factory.mktemp("c_host")
+    host = compile_c_host(folder / "host")
+    out = {}
+    for n, fmu in fmus.items():
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(folder / fmu.stem)
+        out[n] = host_arguments(host, folder / fmu.stem, fmu, 1.0)
+    return out
+
+
+@pytest.mark.parametrize("n_links", [1, 2, 3])
+def test_a_c_host_runs_the_fmu_with_a_clean_environment(fmus, c_host, tmp_path, n_links):
+    """No LD_PRELOAD, PYTHONHOME or PYTHONPATH: the FMU starts the Python it was built with, and the
+    host exits with status 0 and the numbers of a Python host (fmpy)."""
+    run = subprocess.run(["env", "-i", *c_host[n_links]], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
     lines = run.stdout.splitlines()
     assert "exit init status 0" in lines and lines[-1] == "done", run.stdout + run.stderr
-    assert any("physics core swimmer" in line and str(folder / "resources" / "swimmer") in line for line in lines)
-    energy, theta1 = (float(v) for v in next(line for line in lines if line.startswith("outputs")).split()[1:])
-    swimmer_ = Swimmer(0.1, [0.35])
-    y = Stepper(swimmer_, swimmer_.state(theta=[0.1]), 1e-10).advance(1.0)
-    assert abs(energy - swimmer_.conserved(y).E) <= 1e-14 and abs(theta1 - y[3]) <= 1e-14
-    # pythonfmu 0.7.0's embedded interpreter sometimes crashes at process exit, after all the work
-    # (seen in about 1 run in 10 here; FMI_NOTES.md): a complete output is what this test demands
-    assert run.returncode in (0, -11), run.returncode
+    assert any("physics core swimmer" in line and "resources/swimmer" in line for line in lines)
+    energy, x = (float(v) for v in next(line for line in lines if line.startswith("outputs")).split()[1:])
+    result, _ = run_scenario({"fmu": fmus[n_links], "stop_time": 1, "outputs": ["E", "x"]}, tmp_path)
+    assert (energy, x) == (result["values"]["E"][-1], result["values"]["x"][-1])
+
+
+def test_swimmer_fmu_python_chooses_the_python_and_a_missing_one_is_named(c_host, tmp_path):
+    """SWIMMER_FMU_PYTHON overrides the recorded Python; one that does not exist is one message."""
+    env = ["env", "-i", f"SWIMMER_FMU_PYTHON={sys.executable}"]
+    good = subprocess.run([*env, *c_host[2]], capture_output=True, text=True, timeout=300)
+    assert good.returncode == 0 and good.stdout.splitlines()[-1] == "done", good.stdout + good.stderr
+    missing = str(tmp_path / "no" / "python")
+    bad = subprocess.run(["env", "-i", f"SWIMMER_FMU_PYTHON={missing}", *c_host[2]], capture_output=True, text=True,
+                         timeout=300)
+    says = f"SWIMMER_FMU_PYTHON={missing} is not a Python that runs"
+    assert bad.returncode == 1 and "instantiate failed" in bad.stdout  # the host's own exit, not a crash
+    assert f"[log 3 swimmer.python] {says}" in bad.stdout  # in the host's log ...
+    assert f"Swimmer2 instance 'c-host': error [swimmer.python]: {says}" in bad.stderr  # ... and on stderr
+
+
+def python_without(tmp_path: Path, missing: str) -> Path:
+    """A virtual environment that has this one's packages except ``missing`` (a .pth file points at
+    a folder of links to the others); returns its python."""
+    import site
+
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    packages = tmp_path / "packages"
+    packages.mkdir()
+    for folder in site.getsitepackages():
+        for entry in Path(folder).iterdir():
+            if not entry.name.startswith((missing, "_")) and entry.name != "__pycache__":
+                (packages / entry.name).symlink_to(entry)
+    purelib = subprocess.run([str(venv / "bin" / "python"), "-c",
+                              "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    (Path(purelib) / "others.pth").write_text(str(packages) + "\n")
+    return venv / "bin" / "python"
+
+
+def test_a_missing_package_is_one_clear_message_in_any_host(fmus, c_host, tmp_path):
+    """A Python without scipy: the C host (SWIMMER_FMU_PYTHON) and fmpy (running in that Python) both
+    get one message naming the package, the Python and the fix, without debug logging."""
+    python = python_without(tmp_path, "scipy")
+    says = "Swimmer2 needs the Python package(s) scipy, missing from the Python that runs it: " + str(python)
+    run = subprocess.run(["env", "-i", f"SWIMMER_FMU_PYTHON={python}", *c_host[2]], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 1 and "instantiate failed" in run.stdout, run.stdout + run.stderr
+    assert says in run.stdout and says in run.stderr and f"{python} -m pip install scipy" in run.stderr
+    fmpy = subprocess.run([str(python), "-c", "import sys; from fmpy import simulate_fmu; simulate_fmu(sys.argv[1])",
+                           str(fmus[2])], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert fmpy.returncode == 1 and "Failed to instantiate" in fmpy.stderr
+    assert says in fmpy.stderr and fmpy.stderr.count("needs the Python package") >= 1

@@ -10,6 +10,11 @@ import math
 import numpy as np
 
 MAX_LINKS = 12  #: largest chain the package accepts (dense solves grow as (3 N Q)^3)
+# The smallest values allowed where a bound is strict (b > 0, l > 1), as doubles: the FMU's model
+# description declares them as its min attributes, which FMI defines as inclusive.
+B_MIN = math.nextafter(0.0, math.inf)  #: b > 0
+L_MIN = math.nextafter(1.0, math.inf)  #: l > 1
+K_MIN = 0.0  #: k_i >= 0
 
 
 def check_finite(name: str, value: float) -> float:
@@ -26,7 +31,7 @@ def check_finite(name: str, value: float) -> float:
 def check_b(b: float) -> float:
     """Aspect ratio ``b = b/a``: finite and ``> 0``."""
     b = check_finite("b", b)
-    if b <= 0.0:
+    if b < B_MIN:
         raise ValueError(f"b (aspect ratio b/a) must be > 0, got {b!r}")
     return b
 
@@ -34,7 +39,7 @@ def check_b(b: float) -> float:
 def check_l(l: float) -> float:
     """Centre-to-hinge distance ``l``: finite and ``> a = 1`` (links must not overlap when straight)."""
     l = check_finite("l", l)
-    if l <= 1.0:
+    if l < L_MIN:
         raise ValueError(f"l (centre-to-hinge distance, in units of a) must be > 1, got {l!r}")
     return l
 
@@ -75,8 +80,8 @@ def check_theta(theta) -> np.ndarray:
 def check_stiffness(k, n_hinges: int) -> np.ndarray:
     """Spring stiffnesses ``k_i >= 0``, one per hinge."""
     k = check_vector("k", k, n_hinges)
-    if (k < 0).any():
-        i = int(np.argmax(k < 0))
+    if (k < K_MIN).any():
+        i = int(np.argmax(k < K_MIN))
         raise ValueError(f"k{i + 1} (spring stiffness) must be >= 0, got {k[i]!r}")
     return k
 

@@ -73,6 +73,19 @@ class Trajectory:
         cols.update({name: getattr(c, name) for name in ("E", "T_body", "T_fluid", "V", "px", "py", "h")})
         return cols
 
+    @classmethod
+    def from_columns(cls, columns, n: int) -> "Trajectory":
+        """The inverse of ``columns``: a trajectory from named columns (``t`` or ``time``, the state
+        and ``E, T_body, ..``), such as a CSV's or an FMU's outputs. With one link (``n = 0``) ``V``
+        may be absent: there is no spring."""
+        t = np.asarray(columns["t"] if "t" in columns else columns["time"], dtype=float)
+        names = (["u", "v", "Omega"] + [f"theta{i + 1}" for i in range(n)] + [f"dtheta{i + 1}" for i in range(n)]
+                 + ["x", "y", "beta"])
+        y = np.column_stack([np.asarray(columns[name], dtype=float) for name in names])
+        parts = {name: np.asarray(columns[name], dtype=float) if name in columns or n else np.zeros_like(t)
+                 for name in ("E", "T_body", "T_fluid", "V", "px", "py", "h")}
+        return cls(t, y, Conserved(**parts), n, 0)
+
     def write_csv(self, path) -> None:
         """Write the columns (header row, then one row per sample, 17 significant digits)."""
         cols = self.columns()

@@ -1,14 +1,25 @@
-"""Build ``SwimmerN.fmu`` (FMI 2.0 co-simulation) for any number of links with pythonfmu.
+"""Build ``SwimmerN.fmu`` (FMI 2.0 co-simulation) for any number of links.
 
     python -m swimmer_fmu.build --links 1 2 3 --dest dist
 
-For each ``N`` this stages a two-line slave script ``SwimmerN.py`` (a subclass of
-``swimmer_fmu.slave.SwimmerSlave`` with ``N_LINKS = N``), copies the packages ``swimmer`` (the
-physics core) and ``swimmer_fmu`` (the adapter) beside it, writes ``documentation/index.html``,
-and runs pythonfmu's builder in a fresh process whose ``sys.path`` starts with the staged
-packages: the builder imports the slave to write the model description, and must import the
-copies that go into the FMU. ``core=`` builds from another copy of the core (the validation
-harness's deliberately broken variants use it).
+An FMU here is:
+
+- ``modelDescription.xml``, written by the pythonfmu slave class itself (``SwimmerSlave.to_xml``);
+- ``resources/``: the packages ``swimmer`` (the physics core) and ``swimmer_fmu`` (the adapter),
+  the two-line slave module ``SwimmerN.py``, and ``swimmer_fmu.cfg``, which records the model
+  identifier, the GUID and the Python this FMU was built with (``runtime.describe``);
+- ``binaries/linux64/``: ``SwimmerN.so``, the loader (``native/loader.c``, no Python needed to load
+  it), and ``swimmer_fmu_bridge.so`` (``native/bridge.c``, against this Python's C API), both
+  compiled here with the system's C compiler (``$CC``, default ``cc``). They replace pythonfmu's
+  own binary (see ``native/bridge.c`` for why);
+- ``documentation/``: ``index.html`` (equations, conventions, variables, what it needs to run), and
+  the reference result of the default experiment, ``reference_result.csv`` and two figures,
+  computed by running the finished FMU with fmpy (``REFERENCE_COMMAND`` reproduces it).
+
+The slave's model description and the reference run happen in fresh processes whose ``sys.path``
+starts with the staged packages: they must import the copies that go into the FMU. ``core=``
+builds from another copy of the core (the validation harness's deliberately broken variants).
+The FMU is written to a temporary name and renamed, so ``dest`` never holds half an FMU.
 """
 
 from __future__ import annotations
@@ -16,29 +27,54 @@ from __future__ import annotations
 import argparse
 import html
 import os
+import re
+import shlex
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
+import zipfile
 from pathlib import Path
 
 from swimmer.params import MAX_LINKS, check_n_links
 
-from . import interface
+from . import interface, runtime
 
 ADAPTER = Path(__file__).resolve().parent
 CORE = ADAPTER.parent / "swimmer"
+NATIVE = ADAPTER / "native"
+PLATFORM = "linux64"
+REFERENCE_INTERVAL = 0.1  #: output interval of the reference result (the trajectory does not depend on it)
+REFERENCE_COMMAND = "fmpy simulate {name}.fmu --output-interval 0.1 --output-file reference_result.csv"
 
 SCRIPT = '''"""{name}: the swimmer with {n} link(s), an FMI 2.0 co-simulation slave (made by swimmer_fmu.build)."""
-from swimmer_fmu.slave import SwimmerSlave
+from swimmer_fmu.runtime import require
 
-# pythonfmu 0.7.0's wrapper drops one reference to this module's namespace at every instantiation
-_SPARE_REFS = [globals()] * 100_000
+require("{name}")  # a missing numpy, scipy or pythonfmu is one clear message
+
+from swimmer_fmu.slave import SwimmerSlave  # noqa: E402
 
 
 class {name}(SwimmerSlave):
     N_LINKS = {n}
 '''
+
+DESCRIBE = """import sys
+sys.path.insert(0, sys.argv[1])
+slave = __import__(sys.argv[2]).__dict__[sys.argv[2]](instance_name="build", resources=sys.argv[1])
+import xml.etree.ElementTree as ET
+tree = ET.ElementTree(slave.to_xml({"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}))
+ET.indent(tree)
+tree.write(sys.argv[3], encoding="UTF-8", xml_declaration=True)
+print(slave.guid)
+"""
+
+REFERENCE = """import sys
+from fmpy import simulate_fmu
+from fmpy.util import write_csv
+write_csv(sys.argv[2], simulate_fmu(sys.argv[1], output_interval=float(sys.argv[3])))
+"""
 
 
 def model_name(n_links: int) -> str:
@@ -50,13 +86,22 @@ def documentation(n_links: int) -> str:
     """``documentation/index.html``: what the FMU computes, its variables, and what it needs to run."""
     rows = "\n".join(
         f"<tr><td><code>{v.name}</code></td><td>{kind}</td><td>{_start(v.start)}</td>"
-        f"<td>{html.escape(v.description)}</td></tr>"
+        f"<td>{html.escape(v.unit or '')}</td><td>{_range(v)}</td><td>{html.escape(v.description)}</td></tr>"
         for kind, table in (("parameter", interface.parameters(n_links)), ("output", interface.outputs(n_links)))
         for v in table)
     categories = "\n".join(f"<li><code>{name}</code>: {html.escape(text)}</li>"
                            for name, text in interface.LOG_CATEGORIES.items())
-    return (Path(__file__).with_name("documentation.html").read_text()
-            .replace("{name}", model_name(n_links)).replace("{n_links}", str(n_links))
+    python = runtime.describe()
+    name = model_name(n_links)
+    text = Path(__file__).with_name("documentation.html").read_text()
+    drop, keep = ("rigid", "chain") if n_links > 1 else ("chain", "rigid")  # a chain, or one rigid ellipse
+    text = re.sub(f"<!--{drop}-->.*?<!--/{drop}-->", "", text, flags=re.S)
+    text = text.replace(f"<!--{keep}-->", "").replace(f"<!--/{keep}-->", "")
+    return (text
+            .replace("{name}", name).replace("{n_links}", str(n_links))
+            .replace("{python}", html.escape(python["python"]))
+            .replace("{python_version}", python["python_version"])
+            .replace("{reference_command}", html.escape(REFERENCE_COMMAND.format(name=name)))
             .replace("{variables}", rows).replace("{categories}", categories))
 
 
@@ -64,19 +109,81 @@ def _start(value) -> str:
     return "" if value is None else html.escape(value) if isinstance(value, str) else f"{value:g}"
 
 
-def _stage(folder: Path, n_links: int, core: Path) -> tuple[Path, list[Path], Path]:
+def _range(var: interface.Variable) -> str:
+    if var.min is None and var.max is None:
+        return ""
+    low, high = ("-inf" if var.min is None else repr(var.min)), ("inf" if var.max is None else repr(var.max))
+    return html.escape(f"[{low}, {high}]")
+
+
+def _compile(source: Path, target: Path, *flags: str) -> None:
+    """Compile the C file ``source`` into the shared library ``target``."""
+    compiler = shlex.split(os.environ.get("CC") or "cc")
+    command = [*compiler, "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-I", str(NATIVE), *flags,
+               "-o", str(target), str(source), "-Wl,-z,nodelete", "-ldl", "-lpthread"]
+    try:
+        run = subprocess.run(command, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise RuntimeError(f"no C compiler: {compiler[0]!r} not found (install gcc, or set CC)") from None
+    if run.returncode != 0:
+        raise RuntimeError(f"compiling {source.name} failed:\n{shlex.join(command)}\n{run.stderr.strip()}")
+
+
+def _python_env(resources: Path) -> dict:
+    """A fresh process's environment with the staged packages first on ``sys.path``."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(resources), os.environ.get("PYTHONPATH", "")]))
+
+
+def _stage(root: Path, n_links: int, core: Path) -> str:
+    """Lay out the FMU's files under ``root``; return the GUID."""
     name = model_name(n_links)
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-    packages = folder / "packages"
-    shutil.copytree(core, packages / "swimmer", ignore=ignore)
-    shutil.copytree(ADAPTER, packages / "swimmer_fmu", ignore=ignore)
-    script = folder / "script" / f"{name}.py"
-    script.parent.mkdir()
-    script.write_text(SCRIPT.format(name=name, n=n_links))
-    docs = folder / "documentation"
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "native")
+    resources = root / "resources"
+    shutil.copytree(core, resources / "swimmer", ignore=ignore)
+    shutil.copytree(ADAPTER, resources / "swimmer_fmu", ignore=ignore)
+    (resources / f"{name}.py").write_text(SCRIPT.format(name=name, n=n_links))
+    binaries = root / "binaries" / PLATFORM
+    binaries.mkdir(parents=True)
+    _compile(NATIVE / "loader.c", binaries / f"{name}.so")
+    _compile(NATIVE / "bridge.c", binaries / "swimmer_fmu_bridge.so", "-fvisibility=hidden",
+             "-I", sysconfig.get_paths()["include"])
+    run = subprocess.run([sys.executable, "-c", DESCRIBE, str(resources), name, str(root / "modelDescription.xml")],
+                         env=_python_env(resources), cwd=root, capture_output=True, text=True)
+    if run.returncode != 0:
+        raise RuntimeError(f"the model description of {name} could not be written:\n{run.stderr.strip()}")
+    guid = run.stdout.strip()
+    python = runtime.describe()
+    (resources / "swimmer_fmu.cfg").write_text(
+        "# written by swimmer_fmu.build: the model, and the Python this FMU was built with, which a non-Python\n"
+        "# host runs unless SWIMMER_FMU_PYTHON names another (see documentation/index.html)\n"
+        f"model={name}\nguid={guid}\n" + "".join(f"{key}={value}\n" for key, value in python.items()))
+    docs = root / "documentation"
     docs.mkdir()
     (docs / "index.html").write_text(documentation(n_links))
-    return script, [packages / "swimmer", packages / "swimmer_fmu"], docs
+    shutil.copy(ADAPTER.parent.parent / "LICENSE", docs / "LICENSE.txt")
+    return guid
+
+
+def _zip(root: Path, target: Path) -> None:
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
+        z.write(root / "modelDescription.xml", "modelDescription.xml")
+        for path in sorted(root.rglob("*")):
+            if path.is_file() and path.name != "modelDescription.xml":
+                z.write(path, path.relative_to(root).as_posix())
+
+
+def _reference_result(fmu: Path, n_links: int, docs: Path, cwd: Path) -> None:
+    """Run ``fmu`` with fmpy over its default experiment into ``docs/reference_result.csv``, and
+    draw its angles and energy exchange (``reference_angles.png``, ``reference_energy.png``)."""
+    from . import reference
+
+    csv = docs / "reference_result.csv"
+    run = subprocess.run([sys.executable, "-c", REFERENCE, str(fmu), str(csv), str(REFERENCE_INTERVAL)], cwd=cwd,
+                         env=dict(os.environ, OPENBLAS_NUM_THREADS="1"), capture_output=True, text=True)
+    if run.returncode != 0 or not csv.is_file():
+        raise RuntimeError(f"the reference run of {fmu.name} failed (exit code {run.returncode}):\n"
+                           f"{run.stderr.strip()}")
+    reference.draw(csv, n_links, docs, f"{model_name(n_links)}: reference result of the default experiment")
 
 
 def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None = None) -> Path:
@@ -97,17 +204,17 @@ def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None =
         raise ValueError(f"core must be a folder holding the swimmer package, got {core}")
     dest = Path(dest).resolve()
     dest.mkdir(parents=True, exist_ok=True)
-    target = dest / f"{model_name(n_links)}.fmu"
+    name = model_name(n_links)
+    target = dest / f"{name}.fmu"
     with tempfile.TemporaryDirectory(prefix="swimmer_fmu_build_") as tmp:
-        script, projects, docs = _stage(Path(tmp), n_links, core)
-        code = ("import sys; from pythonfmu.builder import FmuBuilder; "
-                "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=sys.argv[4:], "
-                "documentation_folder=sys.argv[3], canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(projects[0].parent), os.environ.get("PYTHONPATH", "")]))
-        run = subprocess.run([sys.executable, "-c", code, str(script), str(target), str(docs), *map(str, projects)],
-                             env=env, cwd=tmp, capture_output=True, text=True)
-        if run.returncode != 0:
-            raise RuntimeError(f"pythonfmu could not build {target.name}:\n{run.stderr.strip()}")
+        root = Path(tmp) / "fmu"
+        _stage(root, n_links, core)
+        draft = Path(tmp) / f"{name}.fmu"
+        _zip(root, draft)
+        _reference_result(draft, n_links, root / "documentation", Path(tmp))
+        part = dest / f".{name}.fmu.part"
+        _zip(root, part)
+        os.replace(part, target)
     return target
 
 

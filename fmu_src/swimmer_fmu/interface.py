@@ -1,15 +1,20 @@
-"""The FMU's variables: names, defaults, meanings and units, for a chain of ``n_links`` links.
+"""The FMU's variables: names, defaults, meanings, units and ranges, for a chain of ``n_links`` links.
 
 These names are the interface that other tools and the validation harness rely on. Everything is
 nondimensional, scaled by the link's semi-major axis ``a``, the fluid density ``rho`` and the
 coasting speed ``U``: lengths in ``a``, times in ``a/U``, angles in rad, masses in ``rho pi a^2``
 (per unit depth), energies in ``rho pi a^2 U^2``, linear momenta in ``rho pi a^2 U``, angular
 momenta in ``rho pi a^3 U``, torsional stiffness in ``rho pi a^2 U^2`` per rad.
+
+``UNITS`` declares these scales as FMI units: each is a pure number (its ``BaseUnit`` has no SI
+exponent) except for the radian. One link has no hinge, so ``Swimmer1`` has neither ``l`` nor ``V``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from swimmer.params import B_MIN, K_MIN, L_MIN, RTOL_RANGE
 
 DEFAULT_B = 0.1
 DEFAULT_L = 1.1
@@ -18,73 +23,98 @@ DEFAULT_RTOL = 1e-10
 DEFAULT_THETA1 = 0.1  #: the paper's perturbation of the first hinge
 STOP_TIME, STEP_SIZE = 80.0, 0.01  #: the default experiment
 
+#: unit name -> exponent of rad in its BaseUnit (every other exponent is 0: the scales are nondimensional)
+UNITS = {
+    "1": 0,                    # a ratio (b, rtol)
+    "a": 0,                    # length, in the semi-major axis a
+    "U": 0,                    # velocity, in the coasting speed U
+    "rad": 1,
+    "rad.U/a": 1,              # angular velocity
+    "rho.pi.a2.U2": 0,         # energy per unit depth
+    "rho.pi.a2.U": 0,          # linear momentum per unit depth
+    "rho.pi.a3.U": 0,          # angular momentum per unit depth
+    "rho.pi.a2.U2/rad": -1,    # torsional stiffness
+}
+
 
 @dataclass(frozen=True)
 class Variable:
-    """One FMU variable: its name, its meaning and unit, and (for a parameter) its default."""
+    """One FMU variable: its name, meaning and unit, and (for a parameter) its default and range
+    (``min``/``max`` inclusive, as in FMI; ``None`` for no bound)."""
 
     name: str
     description: str
+    unit: str | None
     start: float | str | None = None
+    min: float | None = None
+    max: float | None = None
 
 
 def parameters(n_links: int) -> list[Variable]:
     """Parameters of the ``n_links`` FMU: model, integrator, then the initial state."""
     n = n_links - 1
-    out = [
-        Variable("b", "aspect ratio b/a of every link (semi-minor over semi-major axis), > 0", DEFAULT_B),
-        Variable("l", "distance from a link's centre to its hinge, in units of a, > 1", DEFAULT_L),
-    ]
+    out = [Variable("b", "aspect ratio b/a of every link (semi-minor over semi-major axis), > 0", "1", DEFAULT_B,
+                    B_MIN)]
+    if n:
+        out.append(Variable("l", "distance from a link's centre to its hinge, in units of a, > 1", "a", DEFAULT_L,
+                            L_MIN))
     out += [Variable(f"k{i}", f"torsional spring stiffness of hinge {i}, >= 0, in units of rho pi a^2 U^2 per rad",
-                     DEFAULT_K) for i in range(1, n + 1)]
+                     "rho.pi.a2.U2/rad", DEFAULT_K, K_MIN) for i in range(1, n + 1)]
     out += [
-        Variable("rtol", "relative tolerance of the DOP853 integrator, in [1e-14, 1e-2] "
-                 "(absolute tolerance 1e-2 rtol)", DEFAULT_RTOL),
+        Variable("rtol", f"relative tolerance of the DOP853 integrator, in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}] "
+                 "(absolute tolerance 1e-2 rtol)", "1", DEFAULT_RTOL, *RTOL_RANGE),
         Variable("added_mass", "added-mass model: 'bie' (spectral boundary integrals, automatic resolution to "
                  "1e-10, through a cached Chebyshev surrogate for 2 and 3 links), 'bie:Q' (Q nodes per link) or "
-                 "'panels:P' (P Hess-Smith panels per link, first order, for quick looks)", "bie"),
-        Variable("x_start", "initial x of link 0's centre, in units of a", 0.0),
-        Variable("y_start", "initial y of link 0's centre, in units of a", 0.0),
-        Variable("beta_start", "initial angle of link 0's major axis to the x axis, rad", 0.0),
-        Variable("u_start", "initial velocity of link 0 along its major axis, in units of U", 1.0),
-        Variable("v_start", "initial velocity of link 0 along its minor axis, in units of U", 0.0),
-        Variable("Omega_start", "initial angular velocity of link 0, in units of U/a", 0.0),
+                 "'panels:P' (P Hess-Smith panels per link, first order, for quick looks)", None, "bie"),
+        Variable("x_start", "initial x of link 0's centre, in units of a", "a", 0.0),
+        Variable("y_start", "initial y of link 0's centre, in units of a", "a", 0.0),
+        Variable("beta_start", "initial angle of link 0's major axis to the x axis, rad", "rad", 0.0),
+        Variable("u_start", "initial velocity of link 0 along its major axis, in units of U", "U", 1.0),
+        Variable("v_start", "initial velocity of link 0 along its minor axis, in units of U", "U", 0.0),
+        Variable("Omega_start", "initial angular velocity of link 0, in units of U/a", "rad.U/a", 0.0),
     ]
-    out += [Variable(f"theta{i}_start", f"initial angle of hinge {i} (link {i} relative to link {i - 1}), rad",
-                     DEFAULT_THETA1 if i == 1 else 0.0) for i in range(1, n + 1)]
-    out += [Variable(f"dtheta{i}_start", f"initial rate of hinge {i}, in units of U/a", 0.0) for i in range(1, n + 1)]
+    out += [Variable(f"theta{i}_start", f"initial angle of hinge {i} (link {i} relative to link {i - 1}), rad; "
+                     "the links must not touch", "rad", DEFAULT_THETA1 if i == 1 else 0.0) for i in range(1, n + 1)]
+    out += [Variable(f"dtheta{i}_start", f"initial rate of hinge {i}, in units of U/a", "rad.U/a", 0.0)
+            for i in range(1, n + 1)]
     return out
 
 
 def outputs(n_links: int) -> list[Variable]:
     """Outputs of the ``n_links`` FMU, in the order of the core's CSV columns, then the links."""
     n = n_links - 1
+    energy, momentum = "rho.pi.a2.U2", "rho.pi.a2.U"
     out = [
-        Variable("x", "x of link 0's centre, in units of a"),
-        Variable("y", "y of link 0's centre, in units of a"),
-        Variable("beta", "angle of link 0's major axis to the x axis, rad (not wrapped)"),
-        Variable("u", "velocity of link 0 along its major axis (body frame), in units of U"),
-        Variable("v", "velocity of link 0 along its minor axis (body frame), in units of U"),
-        Variable("Omega", "angular velocity of link 0, in units of U/a"),
+        Variable("x", "x of link 0's centre, in units of a", "a"),
+        Variable("y", "y of link 0's centre, in units of a", "a"),
+        Variable("beta", "angle of link 0's major axis to the x axis, rad (not wrapped)", "rad"),
+        Variable("u", "velocity of link 0 along its major axis (body frame), in units of U", "U"),
+        Variable("v", "velocity of link 0 along its minor axis (body frame), in units of U", "U"),
+        Variable("Omega", "angular velocity of link 0, in units of U/a", "rad.U/a"),
     ]
-    out += [Variable(f"theta{i}", f"angle of hinge {i} (link {i} relative to link {i - 1}), rad")
+    out += [Variable(f"theta{i}", f"angle of hinge {i} (link {i} relative to link {i - 1}), rad", "rad")
             for i in range(1, n + 1)]
-    out += [Variable(f"dtheta{i}", f"rate of change of theta{i}, in units of U/a") for i in range(1, n + 1)]
+    out += [Variable(f"dtheta{i}", f"rate of change of theta{i}, in units of U/a", "rad.U/a") for i in range(1, n + 1)]
     out += [
-        Variable("E", "total energy T_body + T_fluid + V (conserved), in units of rho pi a^2 U^2"),
-        Variable("T_body", "kinetic energy of the links, in units of rho pi a^2 U^2"),
-        Variable("T_fluid", "kinetic energy of the fluid (added mass), in units of rho pi a^2 U^2"),
-        Variable("V", "elastic energy of the springs, in units of rho pi a^2 U^2"),
+        Variable("E", "total energy " + ("T_body + T_fluid + V" if n else "T_body + T_fluid")
+                 + " (conserved), in units of rho pi a^2 U^2", energy),
+        Variable("T_body", "kinetic energy of the links, in units of rho pi a^2 U^2", energy),
+        Variable("T_fluid", "kinetic energy of the fluid (added mass), in units of rho pi a^2 U^2", energy),
+    ]
+    if n:
+        out.append(Variable("V", "elastic energy of the springs, in units of rho pi a^2 U^2", energy))
+    out += [
         Variable("px", "x component of the total (body + fluid) linear momentum (conserved), "
-                 "in units of rho pi a^2 U"),
-        Variable("py", "y component of the total linear momentum (conserved), in units of rho pi a^2 U"),
-        Variable("h", "total angular momentum about the origin (conserved), in units of rho pi a^3 U"),
+                 "in units of rho pi a^2 U", momentum),
+        Variable("py", "y component of the total linear momentum (conserved), in units of rho pi a^2 U", momentum),
+        Variable("h", "total angular momentum about the origin (conserved), in units of rho pi a^3 U",
+                 "rho.pi.a3.U"),
     ]
     for j in range(n_links):
         out += [
-            Variable(f"link{j}_x", f"x of link {j}'s centre, in units of a"),
-            Variable(f"link{j}_y", f"y of link {j}'s centre, in units of a"),
-            Variable(f"link{j}_angle", f"angle of link {j}'s major axis to the x axis, rad"),
+            Variable(f"link{j}_x", f"x of link {j}'s centre, in units of a", "a"),
+            Variable(f"link{j}_y", f"y of link {j}'s centre, in units of a", "a"),
+            Variable(f"link{j}_angle", f"angle of link {j}'s major axis to the x axis, rad", "rad"),
         ]
     return out
 
@@ -93,8 +123,12 @@ LOG_CATEGORIES = {
     "swimmer.parameter": "a parameter or initial state is out of range (the call ends with an error status)",
     "swimmer.contact": "two links touched during a step (the step ends with an error status)",
     "swimmer.integrator": "the integrator or the mass matrix failed during a step (error status)",
-    "swimmer.usage": "the FMU was called out of order (a step before initialisation, a time that does not "
-                     "continue the trajectory) (error status)",
+    "swimmer.usage": "a call was refused, and the instance left as it was: out of the FMI calling sequence, an "
+                     "unknown value reference, a write to an output or a fixed parameter, a foreign or corrupt "
+                     "state, a time that does not continue the trajectory (error status)",
+    "swimmer.python": "Python could not be started or lacks a package, or the FMU's Python code raised an "
+                      "unexpected exception (error status; its traceback goes to standard error)",
     "swimmer.info": "what the model did: the added-mass model built or loaded, direct solves outside its "
                     "range, the integrator's work",
 }
+

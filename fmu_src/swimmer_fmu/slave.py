@@ -8,33 +8,34 @@ not depend on the steps a host chooses), and the FMU state is the stepper's whol
 The outputs that cost most per step (energies, momenta, link poses) are computed for the host's
 coming communication points inside the integrator's current step in one batch (``_look_ahead``).
 
-Errors. pythonfmu 0.7.0 turns any exception in a slave method into ``fmi2Fatal`` and has no way
-to return ``fmi2Error``; returning ``False`` from ``do_step`` gives ``fmi2Discard``, which fmpy's
-``simulate_fmu`` takes as a request to stop and reports as a normal, shorter result. So every
-failure here raises: the host sees a failed call, never a silent stop. Before raising, the
-slave logs the reason (status error, a category of ``interface.LOG_CATEGORIES``) and, since
-pythonfmu forwards log messages only when the host turned debug logging on, also prints it to
-standard error. The instance stays usable: ``fmi2Reset``, ``fmi2SetFMUstate`` and
-``fmi2FreeInstance`` work after an error (see ``_fail`` for what that takes).
+Errors. Every failure raises ``SwimmerFMUError``, whose ``category`` (one of
+``interface.LOG_CATEGORIES``) and ``refused`` attributes the FMU's bridge (``native/bridge.c``)
+reads: it returns fmi2Error, logs the message in that category (errors always reach the host's
+logger) and prints it to standard error. A refused call (a wrong value reference, a write to an
+output, a foreign state, a step from the wrong time) leaves the instance as it was; any other
+failure (bad parameters, links that touch, an integrator failure) leaves it in FMI's error state,
+from which ``fmi2Reset``, ``fmi2SetFMUstate`` and ``fmi2FreeInstance`` lead out.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import os
 import sys
 from contextlib import contextmanager
+from dataclasses import fields
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, where the host has not loaded it yet
 
 import numpy as np  # noqa: E402
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String  # noqa: E402
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String  # noqa: E402
 from pythonfmu.enums import Fmi2Status  # noqa: E402
 
 import swimmer  # noqa: E402
-from swimmer.dynamics import Swimmer  # noqa: E402
+from swimmer.dynamics import Conserved, Swimmer  # noqa: E402
 from swimmer.geometry import link_poses  # noqa: E402
 from swimmer.inertia_model import tree_digest  # noqa: E402
 from swimmer.simulate import SimulationError, Stepper  # noqa: E402
@@ -42,17 +43,20 @@ from swimmer.simulate import SimulationError, Stepper  # noqa: E402
 from . import interface  # noqa: E402
 from .interface import LOG_CATEGORIES, STEP_SIZE, STOP_TIME  # noqa: E402
 
-# pythonfmu 0.7.0's wrapper releases its references to the slave instance, its log queue and its
-# class once when a call raises, and again when the instance is reset or freed. Without an extra
-# reference per failure, a few failures followed by fmi2Reset crash the host (seen: segmentation
-# fault after about 2 of them; 300 in a row are fine with this list).
-_FAILED_INSTANCES: list = []
-
 _MAX_AHEAD = 64  #: most communication points whose outputs one batch computes
 
 
+_STATE_FORMAT = 1  #: version of the FMU state's layout (a state of another layout is refused)
+_CONSERVED = [f.name for f in fields(Conserved)]  #: E, T_body, T_fluid, V, px, py, h
+
+
 class SwimmerFMUError(RuntimeError):
-    """A failed FMI call; the message says what happened."""
+    """A failed FMI call. ``category`` is its log category; ``refused`` says the call was refused and
+    changed nothing (the bridge then leaves the instance in its FMI state)."""
+
+    def __init__(self, category: str, message: str, refused: bool = False):
+        super().__init__(message)
+        self.category, self.refused = category, refused
 
 
 # the code this process runs, fingerprinted when it was imported (its folder may since have been
@@ -99,8 +103,10 @@ class SwimmerSlave(Fmi2Slave):
         self.description = (f"Elastic articulated swimmer of {n_links} rigid elliptic link(s) coasting in an "
                             "unbounded ideal fluid (Jing & Kanso 2012); nondimensional units (a, U, rho)")
         self._check_bundle()
+        self._interface = interface.parameters(n_links) + interface.outputs(n_links)
         self._parameters = {v.name: v.start for v in interface.parameters(n_links)}
         self._output_names = [v.name for v in interface.outputs(n_links)]
+        self._conserved_index = [_CONSERVED.index(name) for name in self._output_names if name in _CONSERVED]
         self._values = [0.0] * len(self._output_names)
         self._ahead: dict[float, tuple[list, list]] = {}  # time -> (state, outputs) for coming steps
         self._start_time = 0.0
@@ -111,13 +117,13 @@ class SwimmerSlave(Fmi2Slave):
             kind = String if isinstance(var.start, str) else Real
             self.register_variable(kind(
                 var.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                description=var.description,
+                initial=Fmi2Initial.exact, description=var.description,
                 getter=lambda name=var.name: self._parameters[name],
                 setter=lambda value, name=var.name: self._set_parameter(name, value)))
         for i, var in enumerate(interface.outputs(n_links)):
             self.register_variable(Real(
                 var.name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                description=var.description, getter=lambda i=i: self._output(i)))
+                initial=Fmi2Initial.calculated, description=var.description, getter=lambda i=i: self._output(i)))
         self._first_output = len(self._parameters)  # value reference of the first output
 
     # -- FMI calls ------------------------------------------------------------------------------
@@ -136,12 +142,13 @@ class SwimmerSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         stepper = self._stepper
         if not self._initialised or stepper is None:
-            self._fail("swimmer.usage", "fmi2DoStep before fmi2ExitInitializationMode")
+            self._fail("swimmer.usage", "fmi2DoStep before fmi2ExitInitializationMode", refused=True)
         if not step_size > 0.0 or not math.isfinite(step_size):
-            self._fail("swimmer.usage", f"communication step size must be finite and > 0, got {step_size!r}")
+            self._fail("swimmer.usage", f"communication step size must be finite and > 0, got {step_size!r}",
+                       refused=True)
         if abs(current_time - stepper.t) > 1e-9 * max(1.0, abs(stepper.t)):
             self._fail("swimmer.usage", f"fmi2DoStep from t={current_time!r}, but the FMU is at t={stepper.t!r}; "
-                       "go back with fmi2SetFMUstate or fmi2Reset")
+                       "go back with fmi2SetFMUstate or fmi2Reset", refused=True)
         _FORWARD.running.append(self)  # (what _core_logs does, inlined: this runs at every step)
         try:
             y = stepper.advance(current_time + step_size)
@@ -161,36 +168,120 @@ class SwimmerSlave(Fmi2Slave):
         return True
 
     def get_real(self, vrs: list[int]) -> list[float]:
-        """pythonfmu's ``get_real`` without a getter call per output (a host reads all of them at
-        every step); the registered getters give the same values."""
-        first = self._first_output
-        if self._stepper is None or min(vrs) < first:
-            return super().get_real(vrs)
-        values = self._values
-        return [values[vr - first] for vr in vrs]
+        """The values of ``vrs``. Outputs come from the list that ``do_step`` filled, without a getter
+        call each (a host reads all of them at every step); the getters give the same values."""
+        first, values = self._first_output, self._values
+        if self._stepper is not None and min(vrs) >= first and max(vrs) < first + len(values):
+            return [values[vr - first] for vr in vrs]
+        return [float(self._variable(vr, Real).getter()) for vr in vrs]
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        return [str(self._variable(vr, String).getter()) for vr in vrs]
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return [self._variable(vr, None) for vr in vrs]  # there are none: refused
+
+    get_boolean = get_integer
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        for vr, value in zip(vrs, values, strict=True):
+            self._settable(vr, Real).setter(value)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        for vr, value in zip(vrs, values, strict=True):
+            self._settable(vr, String).setter(value)
+
+    def set_integer(self, vrs: list[int], values: list) -> None:
+        for vr in vrs:
+            self._variable(vr, None)  # there are none: refused
+
+    set_boolean = set_integer
+
+    def _variable(self, vr: int, kind: type | None):
+        """The variable with value reference ``vr``, which must be of ``kind`` (refused otherwise)."""
+        var = self.vars.get(vr)
+        if var is None:
+            self._fail("swimmer.usage", f"value reference {vr} is not a variable of {type(self).__name__} "
+                       f"(its value references are 0 to {len(self.vars) - 1})", refused=True)
+        if kind is None or not isinstance(var, kind):
+            self._fail("swimmer.usage", f"value reference {vr} is {var.name}, a {type(var).__name__} variable, not "
+                       f"{'an Integer or Boolean' if kind is None else 'a ' + kind.__name__}", refused=True)
+        return var
+
+    def _settable(self, vr: int, kind: type):
+        var = self._variable(vr, kind)
+        if var.causality != Fmi2Causality.parameter:
+            self._fail("swimmer.usage", f"{var.name} is an output: it cannot be set", refused=True)
+        return var
 
     def _get_fmu_state(self) -> dict:
-        return {"parameters": dict(self._parameters), "start_time": self._start_time,
+        return {"format": _STATE_FORMAT, "model": type(self).__name__, "core": _LOADED["swimmer"][1],
+                "parameters": dict(self._parameters), "start_time": self._start_time,
                 "initialised": self._initialised,
                 "stepper": None if self._stepper is None else self._stepper.snapshot(),
                 "outputs": [float(v) for v in self._values],
                 "ahead": [[t, state, values] for t, (state, values) in self._ahead.items()]}
 
     def _set_fmu_state(self, state: dict) -> None:
-        self._parameters = dict(state["parameters"])
+        self._check_state(state)
+        state = json.loads(json.dumps(state))  # a copy: the host may set the same state again
+        self._parameters = state["parameters"]
         self._start_time = state["start_time"]
         self._stepper = None
         if state["stepper"] is not None:
             self._start()
             self._stepper.restore(state["stepper"])
-        self._values = list(state["outputs"])  # as they were (computed one by one or in a batch)
+        self._values = state["outputs"]  # as they were (computed one by one or in a batch)
         self._ahead = {t: (row, values) for t, row, values in state["ahead"]}
         self._initialised = state["initialised"]
 
+    def _check_state(self, state) -> None:
+        """Refuse a state that is not one of this FMU's (another model, layout or build of the core)."""
+        name = type(self).__name__
+        if not isinstance(state, dict) or state.get("format") != _STATE_FORMAT or "model" not in state:
+            self._fail("swimmer.usage", f"this is not an FMU state of {name} (not one of the swimmer FMUs' states, "
+                       f"or of another version of them)", refused=True)
+        if state["model"] != name:
+            self._fail("swimmer.usage", f"this FMU state is of {state['model']}, not of {name}", refused=True)
+        if state.get("core") != _LOADED["swimmer"][1]:
+            self._fail("swimmer.usage", f"this FMU state was saved by {name} built from another version of the "
+                       "physics core: it would not continue the same trajectory", refused=True)
+        missing = {"parameters", "start_time", "initialised", "stepper", "outputs", "ahead"} - set(state)
+        if missing or set(state["parameters"]) != set(self._parameters):
+            self._fail("swimmer.usage", f"this FMU state of {name} is incomplete "
+                       f"(lacks {sorted(missing) or 'parameters'})", refused=True)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict) -> bytes:
+        return json.dumps(state, allow_nan=False).encode()  # floats as repr: exact on the way back
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data: bytes) -> dict:
+        try:
+            return json.loads(data.decode())
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise SwimmerFMUError("swimmer.usage", f"the serialized FMU state is corrupt or truncated "
+                                  f"({len(data)} bytes): {err}", refused=True) from None
+
     def to_xml(self, model_options=None):
-        """pythonfmu's model description with ``ModelStructure/InitialUnknowns`` added (FMI 2.0
-        requires it: every output is calculated from the parameters during initialisation)."""
+        """pythonfmu's model description with what it leaves out: ``UnitDefinitions``, a ``unit``
+        on every real variable, ``min``/``max`` on parameters (what ``swimmer.params`` enforces),
+        and ``ModelStructure/InitialUnknowns`` (every output is calculated from the parameters)."""
         root = super().to_xml(model_options or {})
+        units = root.makeelement("UnitDefinitions", {})
+        for name, rad in interface.UNITS.items():
+            unit = units.makeelement("Unit", {"name": name})
+            unit.append(unit.makeelement("BaseUnit", {"rad": str(rad)} if rad else {}))
+            units.append(unit)
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
+        declared = {v.name: v for v in self._interface}
+        for element in root.find("ModelVariables"):
+            var, real = declared[element.get("name")], element.find("Real")
+            if real is not None:
+                real.set("unit", var.unit)
+                for bound in ("min", "max"):
+                    if getattr(var, bound) is not None:
+                        real.set(bound, repr(getattr(var, bound)))
         structure = root.find("ModelStructure")
         unknowns = structure.makeelement("InitialUnknowns", {})
         for index, var in enumerate(self.vars.values(), start=1):
@@ -204,7 +295,7 @@ class SwimmerSlave(Fmi2Slave):
     def _set_parameter(self, name: str, value: float) -> None:
         if self._initialised:
             self._fail("swimmer.usage", f"parameter {name} is fixed: set it before fmi2ExitInitializationMode "
-                       "(or after fmi2Reset)")
+                       "(or after fmi2Reset)", refused=True)
         self._parameters[name] = value if isinstance(self._parameters[name], str) else float(value)
         self._stepper = None  # outputs follow the parameters until initialisation ends
 
@@ -217,7 +308,8 @@ class SwimmerSlave(Fmi2Slave):
                            f"invalid parameters: {name} must be a finite real number, got {value!r}")
         try:
             with self._core_logs(logging.INFO):
-                model = Swimmer(p["b"], [p[f"k{i}"] for i in range(1, n + 1)], p["l"], method=p["added_mass"])
+                model = Swimmer(p["b"], [p[f"k{i}"] for i in range(1, n + 1)], p.get("l", interface.DEFAULT_L),
+                                method=p["added_mass"])
                 y0 = model.state(theta=[p[f"theta{i}_start"] for i in range(1, n + 1)],
                                  dtheta=[p[f"dtheta{i}_start"] for i in range(1, n + 1)],
                                  u=p["u_start"], v=p["v_start"], omega=p["Omega_start"],
@@ -260,18 +352,19 @@ class SwimmerSlave(Fmi2Slave):
             self._show(stepper.y)
             return
         states = stepper.interpolate(times)
-        conserved = np.column_stack(list(vars(self._swimmer.conserved(states)).values())).tolist()
-        rows = [self._row(y, c) for y, c in zip(states, conserved, strict=True)]
+        conserved = np.column_stack(list(vars(self._swimmer.conserved(states)).values()))[:, self._conserved_index]
+        rows = [self._row(y, c) for y, c in zip(states, conserved.tolist(), strict=True)]
         self._ahead = {t: (state, row) for t, state, row in zip(times[1:], states[1:].tolist(), rows[1:], strict=True)}
         self._values = rows[0]
 
     def _show(self, y: np.ndarray) -> None:
         """Fill the outputs from the full state ``y`` (see ``swimmer.dynamics``)."""
-        self._values = self._row(y, list(vars(self._swimmer.conserved(y)).values()))
+        conserved = list(vars(self._swimmer.conserved(y)).values())
+        self._values = self._row(y, [conserved[i] for i in self._conserved_index])
 
     def _row(self, y: np.ndarray, conserved: list[float]) -> list[float]:
-        """The outputs in ``interface.outputs`` order from a full state and its ``E, T_body,
-        T_fluid, V, px, py, h`` (the fields of ``swimmer.dynamics.Conserved``, in that order)."""
+        """The outputs in ``interface.outputs`` order from a full state and those of its ``E, T_body,
+        T_fluid, V, px, py, h`` (the fields of ``swimmer.dynamics.Conserved``) that are outputs."""
         n = self.N_LINKS - 1
         links = link_poses(y[3 : 3 + n], self._swimmer.l, y[2 * n + 3 :])
         return [*y[2 * n + 3 :].tolist(), *y[: 2 * n + 3].tolist(), *conserved,
@@ -279,13 +372,10 @@ class SwimmerSlave(Fmi2Slave):
 
     # -- errors and logs ------------------------------------------------------------------------
 
-    def _fail(self, category: str, message: str):
-        """Log ``message`` as an error in ``category``, print it to stderr, and raise (see the module's notes)."""
-        self.log(message, Fmi2Status.error, category)
-        print(f"{type(self).__name__} instance {self.instance_name!r}: error [{category}]: {message}",
-              file=sys.stderr, flush=True)
-        _FAILED_INSTANCES.append((self, self.log_queue, type(self)))
-        raise SwimmerFMUError(message)
+    @staticmethod
+    def _fail(category: str, message: str, refused: bool = False):
+        """Raise ``SwimmerFMUError``: the bridge logs ``message`` in ``category`` and prints it (module notes)."""
+        raise SwimmerFMUError(category, message, refused)
 
     @contextmanager
     def _core_logs(self, level: int | None = None):
@@ -312,8 +402,7 @@ class SwimmerSlave(Fmi2Slave):
         """
         problem = self._foreign_code() if self.resources else None
         if problem is not None:
-            print(f"{type(self).__name__}: error: {problem}", file=sys.stderr, flush=True)
-            raise SwimmerFMUError(problem)
+            self._fail("swimmer.python", problem)
 
     def _foreign_code(self) -> str | None:
         """What in this process is not this FMU's code (``None`` if all is)."""
