@@ -12,8 +12,9 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-PARAMETERS = ("b", "l", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start")
-OUTPUTS = ("x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "V", "px", "py", "h")
+PARAMETERS = ("b", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start")
+OUTPUTS = ("x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "px", "py", "h")
+WITH_HINGES = ("l", "V")  #: what a chain has and one rigid link does not
 
 
 class InterfaceError(ValueError):
@@ -22,7 +23,8 @@ class InterfaceError(ValueError):
 
 @dataclass(frozen=True)
 class SwimmerFMU:
-    """An FMU file and what its model description says: links, and the start values of ``l``."""
+    """An FMU file and what its model description says: links, and the start value of ``l`` (1.1
+    for one link, which has no hinge)."""
 
     path: Path
     model_name: str
@@ -66,11 +68,11 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
     n = 0
     while f"theta{n + 1}" in variables:
         n += 1
-    wanted = list(PARAMETERS) + list(OUTPUTS)
+    wanted = list(PARAMETERS) + list(OUTPUTS) + (list(WITH_HINGES) if n else [])
     wanted += [f"{p}{i}" for i in range(1, n + 1) for p in ("k", "theta", "dtheta")]
     wanted += [f"{p}{i}_start" for i in range(1, n + 1) for p in ("theta", "dtheta")]
     missing = [name for name in wanted if name not in variables]
     if missing:
         raise InterfaceError(f"{path}: the FMU lacks variables of the swimmer interface: {', '.join(missing)}")
-    start = variables["l"].start
+    start = variables["l"].start if n else None  # (one link: l plays no part)
     return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else 1.1)

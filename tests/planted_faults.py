@@ -23,7 +23,13 @@ FAULTS = {
         "            continue\n"),
     "too-loose integrator": (
         "simulate.py", "rtol=self.rtol, atol=ATOL_RATIO * self.rtol)", "rtol=1e-6, atol=1e-8)"),
+    "crash at exit": (  # right physics, but the host process dies after its work (as pythonfmu's binary did);
+        # armed by ARM_CRASH in the environment, so that the build's own reference run of the FMU passes
+        "__init__.py", "import os\n",
+        "import os\nimport atexit\n\nif os.environ.get('SWIMMER_PLANTED_CRASH'):\n    atexit.register(os.abort)\n"),
 }
+
+ARM_CRASH = {"SWIMMER_PLANTED_CRASH": "1"}  #: the environment in which "crash at exit" crashes
 
 #: the check (name prefix) each fault must fail
 CAUGHT_BY = {
@@ -31,6 +37,7 @@ CAUGHT_BY = {
     "missing dM/dTheta term": "conservation: energy",
     "isolated-ellipse added mass": "linearised reference",
     "too-loose integrator": "conservation: energy",
+    "crash at exit": "the host process exits cleanly",
 }
 
 

@@ -2,6 +2,7 @@
 that caught it), and turns bad input into a clear message and a non-zero exit."""
 
 import json
+import os
 import subprocess
 import sys
 import zipfile
@@ -9,14 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from planted_faults import CAUGHT_BY, FAULTS, broken_core, core_copy
+from planted_faults import ARM_CRASH, CAUGHT_BY, FAULTS, broken_core, core_copy
 from swimmer_fmu.build import build_fmu
 
 HARNESS = [sys.executable, "-m", "harness.cli", "validate"]
 
 
-def harness(*args, cwd, timeout=900) -> subprocess.CompletedProcess:
-    return subprocess.run([*HARNESS, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+def harness(*args, cwd, timeout=900, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run([*HARNESS, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env=None if env is None else {**os.environ, **env})
 
 
 def test_harness_passes_the_three_fmus_and_writes_its_reports(fmus, tmp_path):
@@ -33,7 +35,8 @@ def test_harness_passes_the_three_fmus_and_writes_its_reports(fmus, tmp_path):
             assert check["status"] == "pass", (model, check)
         names = " ".join(c["check"] for c in entry["checks"])
         for family in ("conservation: energy", "conservation: linear momentum", "conservation: angular momentum",
-                       "linearised reference", "symmetry", "communication steps", "state saved and restored"):
+                       "linearised reference", "symmetry", "communication steps", "state saved and restored",
+                       "the host process exits cleanly"):
             assert family in names, (model, family)
     linear = [c for c in report["Swimmer3"]["checks"] if c["check"].startswith("linearised")]
     assert len(linear) == 3 and all(3.9 < c["figure"] < 4.1 for c in linear)  # O(eps^2), three modes
@@ -50,8 +53,9 @@ def test_harness_passes_the_three_fmus_and_writes_its_reports(fmus, tmp_path):
 def test_harness_catches_a_planted_fault(tmp_path, fault):
     """An FMU built from a broken copy of the core fails, and the expected check is among the
     failures. The short timeout only bounds the time of runs that the fault makes slow."""
-    fmu = build_fmu(2, tmp_path / "dist", core=broken_core(fault, tmp_path / "variant"))
-    run = harness(fmu, "--json", tmp_path / "report.json", "--timeout", "5", "--quiet", cwd=_clean(tmp_path))
+    fmu = build_fmu(2, tmp_path / "dist", core=broken_core(fault, tmp_path / "variant"), reference=False)
+    run = harness(fmu, "--json", tmp_path / "report.json", "--timeout", "5", "--quiet", cwd=_clean(tmp_path),
+                  env=ARM_CRASH)
     assert run.returncode == 1, run.stdout + run.stderr
     report = json.loads((tmp_path / "report.json").read_text())["Swimmer2"]
     failed = [c["check"] for c in report["checks"] if c["passed"] is False]
@@ -99,7 +103,7 @@ def test_an_fmu_without_the_swimmer_variables(tmp_path):
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(tmp_path)],
                    cwd=tmp_path, check=True, capture_output=True)
     _assert_clear_failure(harness(tmp_path / "Pendulum.fmu", cwd=tmp_path),
-                          "lacks variables of the swimmer interface: l, rtol, x_start", "u, v, Omega, E")
+                          "lacks variables of the swimmer interface: rtol, x_start", "u, v, Omega, E")
 
 
 def _clean(tmp_path) -> Path:
@@ -116,7 +120,7 @@ def _variant(tmp_path, file: str, old: str, new: str) -> Path:
     text = path.read_text()
     assert text.count(old) == 1
     path.write_text(text.replace(old, new))
-    return build_fmu(2, tmp_path / "dist", core=core)
+    return build_fmu(2, tmp_path / "dist", core=core, reference=False)
 
 
 def test_an_fmu_that_fails_to_instantiate_shows_why(fmus, tmp_path):

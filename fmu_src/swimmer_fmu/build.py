@@ -186,7 +186,8 @@ def _reference_result(fmu: Path, n_links: int, docs: Path, cwd: Path) -> None:
     reference.draw(csv, n_links, docs, f"{model_name(n_links)}: reference result of the default experiment")
 
 
-def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None = None) -> Path:
+def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None = None,
+              reference: bool = True) -> Path:
     """Build ``dest/Swimmer<n_links>.fmu`` and return its path.
 
     Parameters
@@ -197,6 +198,9 @@ def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None =
         Output folder (created if missing).
     core : path, optional
         The physics core package folder to bundle (default: this installation's ``swimmer``).
+    reference : bool
+        Run the default experiment for the reference result in ``documentation/`` (the build fails
+        if it fails). ``False`` only for FMUs not meant to run it: the harness's broken variants.
     """
     n_links = check_n_links(n_links)
     core = CORE if core is None else Path(core)
@@ -209,9 +213,10 @@ def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None =
     with tempfile.TemporaryDirectory(prefix="swimmer_fmu_build_") as tmp:
         root = Path(tmp) / "fmu"
         _stage(root, n_links, core)
-        draft = Path(tmp) / f"{name}.fmu"
-        _zip(root, draft)
-        _reference_result(draft, n_links, root / "documentation", Path(tmp))
+        if reference:
+            draft = Path(tmp) / f"{name}.fmu"
+            _zip(root, draft)
+            _reference_result(draft, n_links, root / "documentation", Path(tmp))
         part = dest / f".{name}.fmu.part"
         _zip(root, part)
         os.replace(part, target)
