@@ -1,56 +1,53 @@
 """FMU speed (pytest-benchmark): Swimmer2 through fmpy against the core's own run of the same
-trajectory, and the per-step cost of the FMU layer itself.
+trajectory, the per-step cost of the FMU layer itself, and the cost of an instantiation.
 
 Target from the issue, read off the table (group ``swimmer2-T80``), not asserted: the FMU's run
-(T = 80, communication step 0.01, rtol 1e-10) at most 1.5 times the core's ``simulate`` of the
+(T = 80, communication step 0.01, rtol 1e-10) at most 1.3 times the core's ``simulate`` of the
 same trajectory, which also computes the energy and momenta at every sample. Both run in this
 process, warm (imports done, added-mass surrogate built): the FMU then uses this process's copy
-of the core, which is the code it bundles. ``test_bench_fmu_layer_per_step`` times a pythonfmu
-FMU with Swimmer2's 21 outputs whose step does nothing: the cost of pythonfmu and fmpy alone.
+of the core, which is the code it bundles. ``test_bench_fmu_layer_per_step`` times Swimmer2's
+binary, bridge and slave with a step that does nothing (``NullSwimmer2``, the same 34 variables):
+the cost of the FMI layer alone, fmpy's included.
 """
 
-import subprocess
-import sys
+import re
+import zipfile
 
 import pytest
 
 from swimmer.dynamics import Swimmer
 from swimmer.simulate import simulate
-from swimmer_fmu import interface
 
 STEPS = 8000  # T = 80 at 0.01
 
-NULL_SLAVE = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Real
-
-_SPARE_REFS = [globals()] * 100_000
+NULL_SLAVE = """from swimmer_fmu.slave import SwimmerSlave
 
 
-class NullSwimmer2(Fmi2Slave):
-    """Swimmer2's outputs, and a step that does nothing."""
+class NullSwimmer2(SwimmerSlave):
+    \"\"\"Swimmer2's variables, and a step that does nothing.\"\"\"
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.values = [0.0] * {count}
-        for i, name in enumerate({names!r}):
-            self.register_variable(Real(name, causality=Fmi2Causality.output, getter=lambda i=i: self.values[i]))
+    N_LINKS = 2
 
     def do_step(self, current_time, step_size):
         return True
-'''
+"""
 
 
 @pytest.fixture(scope="module")
-def null_fmu(tmp_path_factory):
-    """Built in a fresh process: once an FMU has run here, ``pythonfmu`` may be its bundled copy,
-    which has no binaries to build with."""
-    folder = tmp_path_factory.mktemp("null_fmu")
-    names = [v.name for v in interface.outputs(2)]
-    script = folder / "NullSwimmer2.py"
-    script.write_text(NULL_SLAVE.format(count=len(names), names=names))
-    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(folder / "dist")],
-                   cwd=folder, check=True, capture_output=True)
-    return folder / "dist" / "NullSwimmer2.fmu"
+def null_fmu(fmus, tmp_path_factory):
+    """Swimmer2.fmu with its slave module replaced by ``NullSwimmer2`` (its own model identifier,
+    so that it does not share the module of Swimmer2 in this process)."""
+    target = tmp_path_factory.mktemp("null_fmu") / "NullSwimmer2.fmu"
+    with zipfile.ZipFile(fmus[2]) as source, zipfile.ZipFile(target, "w") as out:
+        for item in source.infolist():
+            data = source.read(item.filename)
+            name = item.filename.replace("Swimmer2", "NullSwimmer2")
+            if item.filename in ("modelDescription.xml", "resources/swimmer_fmu.cfg"):
+                data = re.sub(rb"\bSwimmer2\b", b"NullSwimmer2", data)
+            if item.filename == "resources/Swimmer2.py":
+                data = NULL_SLAVE.encode()
+            out.writestr(name, data)
+    return target
 
 
 @pytest.mark.parametrize("which", ["fmu", "core"])
@@ -72,6 +69,27 @@ def test_bench_swimmer2_T80(benchmark, fmus, which):
 
     times = benchmark.pedantic(run, rounds=3, iterations=1)
     assert len(times) == STEPS + 1 and times[-1] == 80.0
+
+
+def test_bench_instantiation(benchmark, fmus):
+    """fmi2Instantiate to fmi2FreeInstance of Swimmer2, warm (extracted, imported, surrogate cached)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmus[2]))
+    folder = extract(str(fmus[2]))
+
+    def cycle():
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier="Swimmer2", instanceName="bench")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.terminate()
+        fmu.freeInstance()
+
+    cycle()
+    benchmark.pedantic(cycle, rounds=20, iterations=1)
 
 
 def test_bench_fmu_layer_per_step(benchmark, null_fmu):
