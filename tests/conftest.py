@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see swimmer/__init__.py
 
@@ -57,3 +58,30 @@ def run_scenario(spec: dict, tmp_path, timeout: float = 600) -> tuple[dict, str]
                          cwd=tmp_path, capture_output=True, text=True, timeout=timeout)
     assert run.returncode == 0, run.stderr
     return json.loads(result_file.read_text()), run.stderr
+
+
+@pytest.fixture
+def unwritable_folder(tmp_path):
+    """An existing folder in which no file can be created, even by root (who ignores permissions):
+    a read-only ``tmp_path/readonly`` for other users, ``/sys/kernel`` (sysfs refuses) for root."""
+    if os.geteuid() == 0:
+        folder = "/sys/kernel"
+        if not os.path.isdir(folder) or _can_create(folder):
+            pytest.skip("no unwritable folder for root on this machine")
+        yield Path(folder)
+        return
+    folder = tmp_path / "readonly"
+    folder.mkdir()
+    folder.chmod(0o555)
+    yield folder
+    folder.chmod(0o755)
+
+
+def _can_create(folder: str) -> bool:
+    try:
+        with open(os.path.join(folder, ".swimmer-probe"), "w"):
+            pass
+    except OSError:
+        return False
+    os.remove(os.path.join(folder, ".swimmer-probe"))
+    return True

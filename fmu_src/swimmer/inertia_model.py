@@ -11,7 +11,8 @@ thousands of times, so by default it is interpolated once per ``(b, l, N)``:
   the observed geometric convergence rate) until the largest scaled error there, ``max |dM_ij| /
   sqrt(M_ii M_jj)``, is at most ``tol``. The derivatives used by the dynamics are the
   interpolant's own, so the integrated system is exactly Lagrangian and conserves its energy to
-  integrator precision. Built surrogates are kept on disk (see ``cache_dir``).
+  integrator precision. Built surrogates are kept on disk (see ``cache_dir``), each file checked
+  against its key and checksum when read and rebuilt when damaged (``cache``).
 - ``DirectInertia``: a spectral solve per call, fourth-order central differences of ``M_added``
   for its derivatives (scaled error below ``1e-10``; measured ``8e-11`` for bluff links near
   contact, ``b = 2, theta = 0.2``) and the exact derivatives of ``R(Theta)``.
@@ -37,6 +38,7 @@ import numpy as np
 from numpy.polynomial import chebyshev
 from scipy.fft import dct
 
+from . import cache
 from .added_mass import DEFAULT_TOL, Method, added_mass, choose_nodes
 from .geometry import check_configuration, min_clearance
 from .mass_matrix import GeneralisedMass, generalised_mass, generalised_parts
@@ -49,7 +51,7 @@ MAX_DEGREE = 160  #: per hinge angle
 MAX_SOLVES = 20_000  #: refuse surrogates that would need more fluid solves than this
 CHECKS_PER_HINGE = 24  #: pseudo-random validation shapes per hinge angle
 CONTACT_MARGIN = 0.8  #: default half-width, as a fraction of the contact-free box
-CACHE_FORMAT = 1  #: bump when the surrogate's construction changes, to invalidate caches
+CACHE_FORMAT = 2  #: bump when the surrogate's construction changes, to invalidate caches
 
 
 def tree_digest(folder: Path) -> str:
@@ -70,7 +72,7 @@ class OutsideDomainError(ValueError):
 
 
 def cache_dir() -> Path | None:
-    """Where built surrogates are kept: ``$SWIMMER_CACHE`` (``off`` disables), else ``~/.cache/swimmer-fmu``."""
+    """Where cached results are kept: ``$SWIMMER_CACHE`` (``off`` disables), else ``~/.cache/swimmer-fmu``."""
     setting = os.environ.get("SWIMMER_CACHE", "")
     if setting.lower() == "off":
         return None
@@ -245,39 +247,43 @@ class ChebyshevInertia:
 
     # -- cache --------------------------------------------------------------------------------
 
-    def _cache_file(self) -> Path | None:
+    def _cache_entry(self) -> tuple[Path, str] | None:
+        """The cache file and key of this surrogate, or ``None`` when caching is off."""
         folder = cache_dir()
         if folder is None:
             return None
-        key = repr((CACHE_FORMAT, SOURCE_DIGEST, self.b, self.l, self.n, self.half_width, self.tol)).encode()
-        return folder / f"surrogate_N{self.n + 1}_{hashlib.sha256(key).hexdigest()[:20]}.npz"
+        key = (f"surrogate format={CACHE_FORMAT} source={SOURCE_DIGEST} b={self.b!r} l={self.l!r} "
+               f"links={self.n + 1} half_width={self.half_width!r} tol={self.tol!r}")
+        return cache.file_for(folder, f"surrogate_N{self.n + 1}", key), key
 
     def _load(self) -> bool:
-        path = self._cache_file()
-        if path is None or not path.is_file():
+        """Take the coefficients from the cache; return whether there were usable ones."""
+        entry = self._cache_entry()
+        if entry is None:
             return False
-        try:
-            with np.load(path) as data:
-                self._coef = data["coef"]
-                self.degree, self.nodes = int(data["degree"]), int(data["nodes"])
-                self.error_estimate = float(data["error_estimate"])
-        except (OSError, KeyError, ValueError) as err:
-            LOG.warning("ignoring unreadable surrogate cache %s: %s", path, err)
+        path, key = entry
+        size = self.n + 3
+        layout = {"coef": (float, (None,) * self.n + (2, size, size)), "degree": (int, ()), "nodes": (int, ()),
+                  "error_estimate": (float, ())}
+        data = cache.load(path, key, layout)
+        if data is None:
             return False
+        degree = int(data["degree"])
+        if data["coef"].shape[: self.n] != (degree + 1,) * self.n:
+            cache.discard(path, f"coefficients of shape {data['coef'].shape} do not match degree {degree}")
+            return False
+        self._coef, self.degree, self.nodes = data["coef"], degree, int(data["nodes"])
+        self.error_estimate = float(data["error_estimate"])
         self.solves = 0
         return True
 
     def _save(self) -> None:
-        path = self._cache_file()
-        if path is None:
-            return
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-            np.savez(tmp, coef=self._coef, degree=self.degree, nodes=self.nodes, error_estimate=self.error_estimate)
-            tmp.replace(path)
-        except OSError as err:
-            LOG.warning("could not cache the surrogate in %s: %s", path, err)
+        """Put the built coefficients in the cache (skipped, with a warning, where it cannot be written)."""
+        entry = self._cache_entry()
+        if entry is not None:
+            path, key = entry
+            cache.store(path, key, {"coef": self._coef, "degree": self.degree, "nodes": self.nodes,
+                                    "error_estimate": self.error_estimate})
 
     # -- evaluation ---------------------------------------------------------------------------
 

@@ -9,21 +9,23 @@ and the discriminant is ``>= 0``). Each ``A_i`` (``linear.jacobian_parts``) chan
 ``k``: ``2^n`` characteristic polynomials per ``b`` (at the corners ``k_i in {0, 1}``) give them
 everywhere, and a grid point costs a few flops. No eigendecomposition per point.
 
-The fluid data per ``b`` (``linear.coast_data``) is cached on disk with the surrogates.
+The fluid data per ``b`` (``linear.coast_data``) is cached on disk with the surrogates, one file per ``b``.
 """
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import logging
 import math
+import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
+from pathlib import Path
 
 import numpy as np
 
+from . import cache
 from .added_mass import DEFAULT_TOL
 from .inertia_model import SOURCE_DIGEST, cache_dir
 from .linear import analyse, coast_data, jacobian_parts
@@ -32,7 +34,7 @@ from .params import check_chain
 LOG = logging.getLogger(__name__)
 
 MAX_POINTS = 50_000_000  #: refuse grids larger than this (memory and time)
-CACHE_FORMAT = 2
+CACHE_FORMAT = 3  #: bump when the fluid data's construction changes, to invalidate caches
 
 
 def parse_range(spec: str, name: str) -> np.ndarray:
@@ -90,39 +92,46 @@ def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie
                 progress: bool = False, workers: int = 1) -> FluidTable:
     """The characteristic-polynomial data for each ``b`` (one fluid solve set per ``b``, cached on disk).
 
-    ``workers > 1`` computes the values of ``b`` in that many spawned processes (they are
-    independent); a script that asks for it needs the usual ``if __name__ == "__main__":`` guard.
+    Each ``b`` has its own cache file, written as soon as its row is computed: an interrupted
+    table keeps its finished rows, and only the missing values of ``b`` are computed.
+    ``workers > 1`` computes them in that many spawned processes (they are independent); a
+    script that asks for it needs the usual ``if __name__ == "__main__":`` guard.
     """
     b_values = np.asarray(b_values, dtype=float)
     for b in b_values:
         check_chain(b, l, n_links)
     n = n_links - 1
-    path = _cache_path(b_values, l, n_links, method, tol)
-    if path is not None and path.is_file():
-        with np.load(path) as data:
-            return FluidTable(b_values, l, n, data["A0"], data["Ak"], data["accuracy"], data["corners"])
-    size = 2 * n + 3
-    A0s, Aks = np.empty((len(b_values), size, size)), np.empty((len(b_values), n, size, size))
-    accuracy = np.empty(len(b_values))
-    corners = np.empty((len(b_values), 2**n, n + 1))
-    jobs = [(float(b), l, n_links, method, tol) for b in b_values]
-    workers = max(1, min(int(workers), len(jobs)))
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) if workers > 1 else None
+    jobs = [(float(b), float(l), n_links, method, float(tol)) for b in b_values]
+    rows = [_cached_row(job) for job in jobs]
+    missing = [i for i, row in enumerate(rows) if row is None]
+    todo = [jobs[i] for i in missing]
+    workers = max(1, min(int(workers), len(todo)))
+    pool = (ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_leave_interrupts)
+            if workers > 1 else None)
     try:
-        rows = pool.map(_fluid_row, jobs) if pool else map(_fluid_row, jobs)
+        computed = pool.map(_fluid_row, todo) if pool else map(_fluid_row, todo)
         if progress:
             from tqdm import tqdm
 
-            rows = tqdm(rows, total=len(jobs), desc=f"fluid solves ({n_links} links)", unit="b")
-        for i, row in enumerate(rows):
-            A0s[i], Aks[i], accuracy[i], corners[i] = row
+            computed = tqdm(computed, total=len(todo), desc=f"fluid solves ({n_links} links)", unit="b")
+        for i, row in zip(missing, computed, strict=True):
+            rows[i] = row
+            _store_row(jobs[i], row)
     finally:
         if pool:
-            pool.shutdown()
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(path, A0=A0s, Ak=Aks, accuracy=accuracy, corners=corners)
+            pool.shutdown(cancel_futures=True)
+    size = 2 * n + 3
+    A0s, Aks = np.empty((len(jobs), size, size)), np.empty((len(jobs), n, size, size))
+    accuracy, corners = np.empty(len(jobs)), np.empty((len(jobs), 2**n, n + 1))
+    for i, row in enumerate(rows):
+        A0s[i], Aks[i], accuracy[i], corners[i] = row
     return FluidTable(b_values, l, n, A0s, Aks, accuracy, corners)
+
+
+def _leave_interrupts() -> None:
+    """In a worker: ignore SIGINT, which a terminal sends to the whole process group; the parent
+    handles it (keeps the finished rows, cancels the rest) and the worker ends with the pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _fluid_row(job):
@@ -136,12 +145,37 @@ def _fluid_row(job):
     return A0, Ak, data.accuracy, corners
 
 
-def _cache_path(b_values, l, n_links, method, tol):
+ROW_ARRAYS = ("A0", "Ak", "accuracy", "corners")  #: the members of a row's cache file, in ``_fluid_row`` order
+
+
+def _row_entry(job) -> tuple[Path, str] | None:
+    """The cache file and key of one ``b``'s row, or ``None`` when caching is off."""
     folder = cache_dir()
     if folder is None:
         return None
-    key = repr((CACHE_FORMAT, SOURCE_DIGEST, np.round(b_values, 12).tobytes(), l, n_links, method, tol)).encode()
-    return folder / f"coast_N{n_links}_{hashlib.sha256(key).hexdigest()[:20]}.npz"
+    b, l, n_links, method, tol = job
+    key = (f"coast format={CACHE_FORMAT} source={SOURCE_DIGEST} b={b!r} l={l!r} links={n_links} "
+           f"method={method} tol={tol!r}")
+    return cache.file_for(folder, f"coast_N{n_links}", key), key
+
+
+def _cached_row(job):
+    """One ``b``'s row (as ``_fluid_row`` returns it) from the cache, or ``None``."""
+    entry = _row_entry(job)
+    if entry is None:
+        return None
+    n = job[2] - 1
+    size = 2 * n + 3
+    shapes = ((size, size), (n, size, size), (), (2**n, n + 1))
+    data = cache.load(*entry, {name: (float, shape) for name, shape in zip(ROW_ARRAYS, shapes, strict=True)})
+    return None if data is None else tuple(data[name] for name in ROW_ARRAYS)
+
+
+def _store_row(job, row) -> None:
+    """Put one ``b``'s row in the cache (skipped, with a warning, where it cannot be written)."""
+    entry = _row_entry(job)
+    if entry is not None:
+        cache.store(*entry, dict(zip(ROW_ARRAYS, row, strict=True)))
 
 
 def q_coefficients(corners: np.ndarray, ks: list[np.ndarray]) -> np.ndarray:

@@ -1,0 +1,241 @@
+"""The disk caches (surrogate coefficients, map fluid tables) never give a wrong result and never crash.
+
+Each fault a cache file or folder can have is tried on both caches: the result must equal the one
+computed without a cache, bit for bit, with exactly one warning naming the file or folder; a bad
+file must be replaced by a good one that the next call loads without a warning.
+"""
+
+import logging
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from swimmer import cache, maps
+from swimmer.inertia_model import ChebyshevInertia
+
+SURROGATE = dict(b=0.1, l=1.1, n_links=2, tol=1e-6)  #: a small surrogate: builds in well under a second
+OTHER_SURROGATE = dict(SURROGATE, tol=1e-5)  #: another key, for a file copied under the wrong name
+B_VALUES = np.array([0.1, 0.2, 0.3])  #: the map's b values (two links)
+L = 1.1
+
+
+# -- the two caches, behind one interface -----------------------------------------------------
+
+
+def surrogate_result(**kwargs) -> dict:
+    """The surrogate's cached quantities, and the fluid solves it took (0 when loaded from the cache)."""
+    s = ChebyshevInertia(**(kwargs or SURROGATE))  # directly: inertia_model's lru_cache would hide a reload
+    return {"coef": s._coef, "degree": s.degree, "nodes": s.nodes, "error_estimate": s.error_estimate,
+            "solves": s.solves}
+
+
+def surrogate_file(**kwargs):
+    """The cache file of the surrogate ``kwargs`` (default ``SURROGATE``), built or loaded."""
+    return ChebyshevInertia(**(kwargs or SURROGATE))._cache_entry()[0]
+
+
+def map_result(rows=None) -> dict:
+    """The fluid table's arrays, and ``solves``: how many rows it computed (``rows`` collects their b)."""
+    rows = [] if rows is None else rows
+    compute = maps._fluid_row
+
+    def counted(job):
+        rows.append(job[0])
+        return compute(job)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(maps, "_fluid_row", counted)
+        table = maps.fluid_table(B_VALUES, L, 2)
+    return {"A0": table.A0, "Ak": table.Ak, "accuracy": table.accuracy, "corners": table.corners,
+            "solves": len(rows)}
+
+
+def map_file(b: float):
+    """The cache file of the fluid table's row for ``b``."""
+    return maps._row_entry((float(b), L, 2, "bie", maps.DEFAULT_TOL))[0]
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """Both results computed without any cache."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SWIMMER_CACHE", "off")
+        return {"surrogate": surrogate_result(), "map": map_result()}
+
+
+def assert_same(result: dict, expected: dict) -> None:
+    """Bit-for-bit equality of every cached quantity."""
+    for name, value in expected.items():
+        if name != "solves":
+            np.testing.assert_array_equal(result[name], value, strict=True, err_msg=name)
+
+
+def warnings(caplog) -> list[logging.LogRecord]:
+    """The records of warnings (and worse) that ``caplog`` captured."""
+    return [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+# -- faults -------------------------------------------------------------------------------------
+
+
+def _members(path) -> dict:
+    """Every member of the ``.npz`` file ``path``, the key and checksum included."""
+    with np.load(path) as data:
+        return {name: data[name] for name in data.files}
+
+
+def truncate(path, other):
+    """Keep the first half of the file."""
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def empty(path, other):
+    """Leave the file empty."""
+    path.write_bytes(b"")
+
+
+def random_bytes(path, other):
+    """Replace the file with 4096 random bytes."""
+    path.write_bytes(np.random.default_rng(7).bytes(4096))
+
+
+def tamper(path, other):
+    """Scale the first data array by 1.01 and save the file again, keeping its key and checksum."""
+    members = _members(path)
+    name = next(n for n in members if n not in (cache.KEY, cache.CHECKSUM) and members[n].ndim >= 2)
+    members[name] = members[name] * 1.01
+    np.savez(path, **members)
+
+
+def wrong_shape(path, other):
+    """Drop the last row of the largest array and store it with a valid checksum (for the right key)."""
+    members = _members(path)
+    key = str(members.pop(cache.KEY))
+    members.pop(cache.CHECKSUM)
+    name = max(members, key=lambda n: members[n].size)
+    members[name] = members[name][:-1]
+    assert cache.store(path, key, members)
+
+
+def wrong_key(path, other):
+    """Replace the file with a good one built for other inputs."""
+    shutil.copyfile(other, path)
+
+
+FILE_FAULTS = {"truncated": (truncate, "unreadable"), "empty": (empty, "unreadable"),
+               "random bytes": (random_bytes, "unreadable"), "tampered": (tamper, "checksum mismatch"),
+               "wrong shape": (wrong_shape, "shape"), "wrong key": (wrong_key, "built for other inputs")}
+
+
+def _surrogate_case():
+    """``(result function, its cache file, a good file for another key)`` for the surrogate."""
+    return surrogate_result, surrogate_file(), surrogate_file(**OTHER_SURROGATE)
+
+
+def _map_case():
+    """``(result function, its first row's cache file, another row's good file)`` for the fluid table."""
+    map_result()
+    return map_result, map_file(B_VALUES[0]), map_file(B_VALUES[1])
+
+
+CASES = {"surrogate": _surrogate_case, "map": _map_case}
+
+
+@pytest.mark.parametrize("which", CASES)
+@pytest.mark.parametrize("fault", FILE_FAULTS)
+def test_bad_cache_file_is_rebuilt_with_one_warning(which, fault, reference, tmp_path, monkeypatch, caplog):
+    monkeypatch.setenv("SWIMMER_CACHE", str(tmp_path))
+    compute, path, other = CASES[which]()
+    damage, reason = FILE_FAULTS[fault]
+    damage(path, other)
+    with caplog.at_level(logging.WARNING):
+        result = compute()
+    assert_same(result, reference[which])
+    assert result["solves"] > 0
+    (record,) = warnings(caplog)
+    assert record.name.startswith("swimmer.")
+    assert str(path) in record.getMessage() and reason in record.getMessage()
+    assert "Traceback" not in caplog.text
+    assert path.is_file()
+    caplog.clear()
+    result = compute()  # the rebuilt file is good: loaded, no solves, no warning
+    assert_same(result, reference[which])
+    assert result["solves"] == 0 and not warnings(caplog)
+
+
+def test_reloaded_results_need_no_fluid_solves(reference, tmp_path, monkeypatch):
+    monkeypatch.setenv("SWIMMER_CACHE", str(tmp_path))
+    assert surrogate_result()["solves"] > 0
+    assert surrogate_result()["solves"] == 0
+    assert map_result()["solves"] == len(B_VALUES)
+    assert map_result()["solves"] == 0
+
+
+def read_only_folder(tmp_path, request):
+    """A cache folder nobody may write to (conftest's ``unwritable_folder``)."""
+    return request.getfixturevalue("unwritable_folder")
+
+
+def regular_file(tmp_path, request=None):
+    """A regular file where the cache folder should be."""
+    path = tmp_path / "cache-is-a-file"
+    path.write_text("not a folder\n")
+    return path
+
+
+FOLDER_FAULTS = {"read-only folder": read_only_folder, "cache path is a file": regular_file}
+
+
+@pytest.mark.parametrize("which", CASES)
+@pytest.mark.parametrize("fault", FOLDER_FAULTS)
+def test_unwritable_cache_is_skipped_with_one_warning(which, fault, reference, tmp_path, monkeypatch, caplog,
+                                                      request):
+    folder = FOLDER_FAULTS[fault](tmp_path, request)
+    monkeypatch.setattr(cache, "_UNWRITABLE", set())  # (a folder shared by several tests warns once per process)
+    monkeypatch.setenv("SWIMMER_CACHE", str(folder))
+    compute = {"surrogate": surrogate_result, "map": map_result}[which]
+    with caplog.at_level(logging.WARNING):
+        assert_same(compute(), reference[which])
+        assert_same(compute(), reference[which])  # a second time: no second warning in this process
+    (record,) = warnings(caplog)
+    assert record.name.startswith("swimmer.") and str(folder) in record.getMessage()
+    assert "Traceback" not in caplog.text
+
+
+def test_interrupted_table_keeps_its_finished_rows(reference, tmp_path, monkeypatch):
+    monkeypatch.setenv("SWIMMER_CACHE", str(tmp_path))
+    compute, rows = maps._fluid_row, []
+
+    def interrupted(job):
+        if job[0] == B_VALUES[2]:
+            raise KeyboardInterrupt
+        rows.append(job[0])
+        return compute(job)
+
+    monkeypatch.setattr(maps, "_fluid_row", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        maps.fluid_table(B_VALUES, L, 2)
+    monkeypatch.setattr(maps, "_fluid_row", compute)
+    assert rows == list(B_VALUES[:2])
+    assert [map_file(b).is_file() for b in B_VALUES] == [True, True, False]
+    assert not list(tmp_path.glob(".*.tmp"))
+    rows.clear()
+    assert_same(map_result(rows), reference["map"])
+    assert rows == [B_VALUES[2]]
+
+
+def test_map_command_runs_when_the_cache_path_is_a_file(tmp_path):
+    path = regular_file(tmp_path)
+    out = tmp_path / "m.nc"
+    run = subprocess.run([sys.executable, "-m", "swimmer.cli", "map", "--links", "2", "--b", "0.1:0.2:0.1",
+                          "--k", "0:1:0.5", "--out", str(out), "--no-progress", "--workers", "1"],
+                         env=dict(os.environ, SWIMMER_CACHE=str(path)), cwd=tmp_path, capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    (line,) = run.stderr.splitlines()
+    assert str(path) in line and "Traceback" not in run.stderr
+    assert out.is_file()
