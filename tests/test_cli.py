@@ -124,8 +124,8 @@ def test_stopped_run_exits_3_and_keeps_the_partial_csv(tmp_path, capsys, monkeyp
     """The CLI side of an early stop, with ``simulate`` made to stop at t = 0.5."""
     real = cli.simulate
 
-    def stopping(swimmer, y0, t_end, dt_out, rtol):
-        part = real(swimmer, y0, 0.5, dt_out, rtol)
+    def stopping(swimmer, y0, t_end, dt_out, rtol, sink, max_seconds, progress):
+        part = real(swimmer, y0, 0.5, dt_out, rtol, sink, max_seconds, progress)
         raise SimulationError("links 0 and 1 touch at t=0.5 (theta1=2.7 rad)", 0.5, part)
 
     monkeypatch.setattr(cli, "simulate", stopping)

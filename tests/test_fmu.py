@@ -7,6 +7,7 @@ FMUs share the interpreter's modules, and this test process has the core importe
 
 import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -280,15 +281,35 @@ def test_without_debug_logging_errors_still_reach_the_log_and_stderr(fmus, tmp_p
     assert "k1 (spring stiffness) must be >= 0" in stderr
 
 
-def test_links_that_touch_end_the_step_with_an_error(fmus, tmp_path):
+CONTACT_START = {"added_mass": "panels:8", "k1": 0.0, "theta1_start": 2.6, "dtheta1_start": 5.0, "rtol": 1e-8}
+
+
+def test_links_that_touch_end_the_run_with_discard(fmus, tmp_path):
     """The cheap panel model reaches contact quickly (see test_dynamics_conservation)."""
-    start = {"added_mass": "panels:8", "k1": 0.0, "theta1_start": 2.6, "dtheta1_start": 5.0, "rtol": 1e-8}
-    result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 5, "start_values": start}, tmp_path)
+    result, stderr = run_scenario({"fmu": fmus[2], "stop_time": 5, "start_values": CONTACT_START}, tmp_path)
     error = result["error"]
-    assert error["call"] == "fmi2DoStep" and 0 < error["time"] < 5
-    logged = [m for s, c, m in result["log"] if c == "swimmer.contact" and s == "error"]
+    assert error["call"] == "fmi2DoStep" and 0 < error["time"] < 5 and "discard" in error["message"]
+    logged = [m for s, c, m in result["log"] if c == "swimmer.contact" and s == "warning"]
     assert len(logged) == 1 and "links 0 and 1 touch" in logged[0]  # at an accepted step or within one
-    assert "error [swimmer.contact]" in stderr
+    assert "warning [swimmer.contact]" in stderr
+
+
+def test_fmpy_simulate_ends_its_result_at_contact(fmus, tmp_path):
+    """fmpy's command line stops at fmi2Discard with fmi2Terminated true and keeps the result up to
+    fmi2LastSuccessfulTime: the contact, or the last accepted step before it (a step whose stages
+    overlap the links stops at its start)."""
+    csv_path = tmp_path / "contact.csv"
+    start = [f"{name}={value}" for name, value in CONTACT_START.items()]
+    run = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmus[2]), "--stop-time", "5",
+                          "--output-interval", "0.01", "--output-file", str(csv_path), "--start-values",
+                          *[part for item in start for part in item.split("=", 1)]],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "Traceback" not in run.stderr and "warning [swimmer.contact]" in run.stderr
+    data = np.genfromtxt(csv_path, delimiter=",", names=True)
+    touched = float(re.search(r"the outputs are at t=([0-9.e+-]+)\)", run.stderr).group(1))
+    assert 0 < touched < 5 and data["time"][-1] == pytest.approx(touched, abs=1e-9)
+    assert np.all(np.diff(data["time"]) > 0)
 
 
 def test_an_integrator_failure_ends_the_step_with_an_error(fmus, tmp_path):

@@ -3,10 +3,12 @@
     swimmer simulate --links 2 --b 0.1 --k 0.35 --theta 0.1 --t-end 80 --csv run.csv --plot run
     swimmer paper-runs --out results/
 
-Each run writes its samples as CSV (``Trajectory.write_csv``), optionally three PNGs
-(``swimmer.plots``), and prints one summary line. Exit status: 0 when every run reached its end
-time; 2 on bad input (an argparse-style ``swimmer: error: ..`` line, never a traceback); 3 when a
-run stopped early (``SimulationError``), after writing what it had computed.
+Each run streams its samples to CSV as it goes (``CsvWriter``), optionally writes three PNGs
+(``swimmer.plots``), and prints one summary line. Every output path is checked before the work
+starts. Exit status: 0 when every run reached its end time; 2 on bad input (an argparse-style
+``swimmer: error: ..`` line, never a traceback); 3 when a run stopped early (``SimulationError``:
+contact, an integrator failure, or the watchdog), after writing what it had computed; 130 on
+SIGINT and 143 on SIGTERM, after writing what it had (one line says what was kept).
 
 Everything is nondimensional: lengths in ``a`` (a link's semi-major axis), times in ``a / U``,
 velocities in ``U``, stiffness in ``rho pi a^2 U^2``, angles in radians.
@@ -18,8 +20,11 @@ import argparse
 import csv
 import dataclasses
 import json
+import logging
 import os
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,19 +35,27 @@ from . import linear, maps, plots
 from .added_mass import Method
 from .dynamics import Swimmer
 from .geometry import body_length
+from .inertia_model import cache_dir
+from .outputs import check_file, check_folder
 from .params import (
     MAX_LINKS,
+    MAX_LINKS_LINEAR,
     RTOL_RANGE,
     check_finite,
     check_n_links,
+    check_positive,
     check_rtol,
     check_stiffness,
     check_vector,
 )
-from .simulate import DEFAULT_RTOL, SimulationError, Trajectory, output_times, simulate
+from .simulate import DEFAULT_RTOL, CsvWriter, SimulationError, Trajectory, output_times, simulate
 
 PROG = "swimmer"
 EXIT_OK, EXIT_USAGE, EXIT_STOPPED = 0, 2, 3
+EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}  #: 128 + the signal's number, as shells report it
+MAX_SECONDS = 600.0  #: default wall-clock limit of one run (the watchdog's ``--max-seconds``)
+LINEAR_LIMIT = (" for the linearisation (its contact-free box is found from 9^(N-1) sampled shapes: "
+                "23 s for 5 links, minutes beyond)")
 
 # The paper's nonlinear experiments (MODEL.md section 6): two links, eta0 = (u, v, Omega, theta1, dtheta1).
 PAPER_B = (0.1, 0.2)
@@ -118,20 +131,48 @@ def summarise(swimmer: Swimmer, traj: Trajectory, seconds: float, message: str |
     )
 
 
-def run_case(swimmer: Swimmer, y0: np.ndarray, t_end: float, dt_out: float, rtol: float, csv_path,
-             plot_prefix=None) -> RunSummary:
-    """Simulate one case, write its CSV (and the three PNGs when ``plot_prefix`` is given), summarise it.
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; ``signum`` says which. The commands write what they have and
+    add a note (``add_note``) on what they kept."""
 
-    A run that stops early (``SimulationError``) still writes the samples it has; the summary then
-    carries the error's message. ``seconds`` is the integration's wall time.
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+def progress_bar(t_end: float, enabled: bool):
+    """A progress bar over simulated time on stderr, shown once a run has taken 3 s (tqdm)."""
+    from tqdm import tqdm
+
+    return tqdm(total=t_end, delay=3.0, disable=not enabled, unit="a/U", file=sys.stderr, leave=False,
+                bar_format="{l_bar}{bar}| t={n:.4g} of {total:.4g} [{elapsed}<{remaining}]")
+
+
+def run_case(swimmer: Swimmer, y0: np.ndarray, t_end: float, dt_out: float, rtol: float, csv_path,
+             plot_prefix=None, max_seconds: float | None = MAX_SECONDS, progress: bool = False) -> RunSummary:
+    """Simulate one case streaming its CSV (and the three PNGs when ``plot_prefix`` is given), summarise it.
+
+    A run that stops early (``SimulationError``) has written the samples it has; the summary then
+    carries the error's message. An interrupt leaves the CSV with every sample computed and says
+    so in a note. ``seconds`` is the integration's wall time.
     """
     start = time.perf_counter()
-    try:
-        traj, message = simulate(swimmer, y0, t_end, dt_out, rtol), None
-    except SimulationError as err:
-        traj, message = err.trajectory, str(err)
+    with CsvWriter(csv_path, swimmer.n) as writer, progress_bar(t_end, progress) as bar:
+        def advance(t: float) -> None:
+            bar.update(t - bar.n)
+
+        try:
+            traj, message = simulate(swimmer, y0, t_end, dt_out, rtol, writer, max_seconds, advance), None
+        except SimulationError as err:
+            traj, message = err.trajectory, str(err)
+        except KeyboardInterrupt as stop:
+            stop.add_note(f"{csv_path}: {writer.rows} samples, every one computed")
+            raise
     seconds = time.perf_counter() - start
-    traj.write_csv(csv_path)
     summary = summarise(swimmer, traj, seconds, message)
     if plot_prefix is not None:
         plots.plot_all(traj, plot_prefix, title=summary.label)
@@ -147,10 +188,11 @@ def report(summary: RunSummary) -> int:
     return EXIT_STOPPED
 
 
-def check_integration(t_end: float, dt_out: float, rtol: float) -> None:
+def check_integration(args: argparse.Namespace) -> None:
     """Validate the integration options up front, before any (costly) added-mass solve."""
-    output_times(t_end, dt_out)  # t_end > 0, dt_out > 0, not too many samples
-    check_rtol(rtol)  # before any fluid solve
+    output_times(args.t_end, args.dt_out)  # t_end > 0, dt_out > 0, not too many samples
+    check_rtol(args.rtol)
+    check_positive("--max-seconds", args.max_seconds)
 
 
 def per_hinge(option: str, values, n_links: int) -> np.ndarray:
@@ -169,11 +211,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     theta = per_hinge("--theta", args.theta if args.theta is not None else [0.0] * (n_links - 1), n_links)
     dtheta = per_hinge("--dtheta", args.dtheta if args.dtheta is not None else [0.0] * (n_links - 1), n_links)
     velocity = [check_finite(name, value) for name, value in (("u", args.u), ("v", args.v), ("omega", args.omega))]
-    check_integration(args.t_end, args.dt_out, args.rtol)
+    check_integration(args)
     method = Method.parse(args.added_mass)
+    check_file("--csv", args.csv)
+    if args.plot is not None:
+        check_folder("--plot", Path(args.plot).parent)
     swimmer = Swimmer(args.b, k, args.l, method=str(method), half_width=args.theta_range)
     y0 = swimmer.state(theta, dtheta, *velocity)
-    return report(run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, args.csv, args.plot))
+    return report(run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, args.csv, args.plot, args.max_seconds,
+                           not args.no_progress))
 
 
 def write_summary(path, summaries: list[RunSummary]) -> None:
@@ -186,19 +232,24 @@ def write_summary(path, summaries: list[RunSummary]) -> None:
 
 def cmd_paper_runs(args: argparse.Namespace) -> int:
     """``swimmer paper-runs``: the six two-link runs of MODEL.md section 6 (every one, even after a stop)."""
-    check_integration(args.t_end, args.dt_out, args.rtol)
+    check_integration(args)
     method = str(Method.parse(args.added_mass))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_folder("--out", args.out)
     summaries, status = [], EXIT_OK
-    for b in PAPER_B:
-        for k in PAPER_K:
-            swimmer = Swimmer(b, [k], PAPER_L, method=method)
-            y0 = swimmer.state(**PAPER_ETA0)
-            stem = out / f"b{b:g}_k{k:g}"
-            summary = run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, f"{stem}.csv", stem)
-            status = max(status, report(summary))
-            summaries.append(summary)
+    try:
+        for b in PAPER_B:
+            for k in PAPER_K:
+                swimmer = Swimmer(b, [k], PAPER_L, method=method)
+                y0 = swimmer.state(**PAPER_ETA0)
+                stem = out / f"b{b:g}_k{k:g}"
+                summary = run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, f"{stem}.csv", stem,
+                                   args.max_seconds, not args.no_progress)
+                status = max(status, report(summary))
+                summaries.append(summary)
+    except KeyboardInterrupt as stop:
+        write_summary(out / "summary.csv", summaries)
+        stop.add_note(f"{out / 'summary.csv'}: the {len(summaries)} of {len(PAPER_B) * len(PAPER_K)} runs finished")
+        raise
     write_summary(out / "summary.csv", summaries)
     return status
 
@@ -217,6 +268,10 @@ def _add_run_options(parser: argparse.ArgumentParser, t_end_default: float | Non
                             "absolute tolerance 1e-2 * rtol (default: %(default)g)")
     group.add_argument("--dt-out", type=float, default=0.01, metavar="DT",
                        help="output sampling interval, > 0 (units a/U; default: %(default)g)")
+    group.add_argument("--max-seconds", type=float, default=MAX_SECONDS, metavar="S",
+                       help="wall-clock limit of a run, > 0: a run that uses it, or whose rate after 10 s says it "
+                            "would, stops with exit status 3 and names why it is slow (default: %(default)g)")
+    group.add_argument("--no-progress", action="store_true", help="no progress bar (shown once a run takes 3 s)")
     fluid = parser.add_argument_group("added mass")
     _add_added_mass_option(fluid)
     return fluid
@@ -225,7 +280,8 @@ def _add_run_options(parser: argparse.ArgumentParser, t_end_default: float | Non
 def _add_chain_options(parser: argparse.ArgumentParser) -> None:
     chain = parser.add_argument_group("chain")
     chain.add_argument("--links", type=int, required=True, metavar="N",
-                       help=f"number of links N, in [1, {MAX_LINKS}] (required)")
+                       help=f"number of links N, in [1, {MAX_LINKS}] ([1, {MAX_LINKS_LINEAR}] for stability; "
+                            "from 4 links every step needs direct fluid solves: slow) (required)")
     chain.add_argument("--b", type=float, required=True, help="aspect ratio b/a of every link, > 0 (required)")
     chain.add_argument("--k", type=float, nargs="*", default=[], metavar="K",
                        help="torsional spring stiffness of each hinge, >= 0, exactly N-1 values "
@@ -259,9 +315,11 @@ def _add_stability(subparsers) -> None:
 
 def cmd_stability(args: argparse.Namespace) -> int:
     """``swimmer stability``: the coast motion's spectrum, as a table or JSON."""
-    n_links = check_n_links(args.links)
+    n_links = check_n_links(args.links, MAX_LINKS_LINEAR, LINEAR_LIMIT)
     k = check_stiffness(per_hinge("--k", args.k, n_links), n_links - 1)
     method = Method.parse(args.added_mass)
+    if args.plot:
+        check_file("--plot", args.plot)
     data = linear.coast_data(args.b, args.l, n_links, str(method))
     result = linear.analyse(linear.jacobian(data, k), data.accuracy)
     report = {
@@ -333,8 +391,16 @@ def cmd_map(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     method = str(Method.parse(args.added_mass))
-    ds = maps.stability_map(b, ks, args.l, method, progress=not args.no_progress, cross_section=args.cross_section,
-                            workers=args.workers)
+    out = check_file("--out", args.out)
+    figure = check_file("--png", args.png or out.with_suffix(".png"))
+    try:
+        ds = maps.stability_map(b, ks, args.l, method, progress=not args.no_progress,
+                                cross_section=args.cross_section, workers=args.workers)
+    except KeyboardInterrupt as stop:
+        folder = cache_dir()
+        stop.add_note(f"the finished fluid solves, in the cache {folder}: a rerun computes only the rest"
+                      if folder is not None else "nothing (the cache is off: SWIMMER_CACHE=off)")
+        raise
     regions = maps.stable_regions(ds)
     ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
     try:
@@ -344,8 +410,7 @@ def cmd_map(args: argparse.Namespace) -> int:
         threshold = None
     if threshold is not None:
         ds.attrs["bluff_threshold_b"] = threshold
-    ds.to_netcdf(args.out, engine="scipy")
-    figure = args.png or str(Path(args.out).with_suffix(".png"))
+    ds.to_netcdf(out, engine="scipy")
     if len(ds["stable"].dims) == 2:
         maps.plot_map(ds, regions, figure)
     else:
@@ -355,7 +420,7 @@ def cmd_map(args: argparse.Namespace) -> int:
         ks = ks * (n_links - 1) if args.cross_section else ks
         data = linear.coast_data(r.point["b"], args.l, n_links, method)
         mode = linear.analyse(linear.jacobian(data, ks), data.accuracy)
-        path = Path(args.out).with_name(f"{Path(args.out).stem}_R{r.label}_mode.png")
+        path = out.with_name(f"{out.stem}_R{r.label}_mode.png")
         plots.plot_mode(data.b, data.l, mode.mode, mode.frequency, path,
                         title=f"R{r.label} at b={r.point['b']:.3g}, k={', '.join(f'{v:.3g}' for v in ks)}")
     points = ds["stable"].size
@@ -441,24 +506,68 @@ def build_parser() -> argparse.ArgumentParser:
     _add_paper_runs(subparsers)
     _add_stability(subparsers)
     _add_map(subparsers)
+    _refuse_repeats(parser)
     return parser
+
+
+class Once(argparse.Action):
+    """Store an option's value(s), refusing the option a second time (argparse would keep the last)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_given", set())
+        if self.dest in given:
+            parser.error(f"{option_string} given twice: give it once, with all its values")
+        given.add(self.dest)
+        setattr(namespace, self.dest, values)
+
+
+def _refuse_repeats(parser: argparse.ArgumentParser) -> None:
+    """Make every value-taking option of ``parser`` and its subcommands a ``Once`` option."""
+    for action in parser._actions:  # argparse has no public way to change actions after adding them
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _refuse_repeats(sub)
+        elif action.option_strings and type(action) is argparse._StoreAction:
+            action.__class__ = Once
+
+
+class _Warnings(logging.Handler):
+    """The core's warnings as ``swimmer: warning: ..`` lines on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"{PROG}: warning: {record.getMessage()}", file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``swimmer`` command with ``argv`` (default ``sys.argv[1:]``); return the exit status.
 
     Never raises ``SystemExit``: argparse's own exits (``--help``, usage errors) become return values.
+    SIGINT and SIGTERM end a command with what it kept (see the module docstring).
     """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exit_:
         return EXIT_OK if exit_.code is None else exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
+    core = logging.getLogger("swimmer")
+    handler = _Warnings(logging.WARNING)
+    core.addHandler(handler)
+    main_thread = threading.current_thread() is threading.main_thread()  # (signal handlers live there)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupted) if main_thread else None
     try:
         return args.func(args)
     except ValueError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt as stop:
+        signum = stop.signum if isinstance(stop, Interrupted) else signal.SIGINT
+        kept = "; ".join(getattr(stop, "__notes__", [])) or "nothing (no output had been written yet)"
+        print(f"\n{PROG}: interrupted by {signal.Signals(signum).name}; kept: {kept}", file=sys.stderr)
+        return EXIT_SIGNAL[signum]
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+        core.removeHandler(handler)
 
 
 if __name__ == "__main__":

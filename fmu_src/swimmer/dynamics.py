@@ -17,7 +17,7 @@ from .added_mass import DEFAULT_TOL
 from .geometry import ContactMonitor
 from .inertia_model import inertia_model
 from .mass_matrix import GeneralisedMass
-from .params import check_chain, check_stiffness, check_vector
+from .params import check_chain, check_stiffness, check_vector, warn_unvalidated_b
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,7 @@ class Swimmer:
         k = check_vector("k", self.k)
         self.b, self.l, _ = check_chain(self.b, self.l, k.size + 1)
         self.k = check_stiffness(k, k.size)
+        warn_unvalidated_b(self.b)
         self.model = inertia_model(self.b, self.l, self.n + 1, str(self.method), self.tol, self.half_width,
                                    self.surrogate)
         self.contact = ContactMonitor(self.b, self.l, self.n + 1)

@@ -196,6 +196,30 @@ def min_clearance(b: float, l: float, theta: np.ndarray) -> tuple[float, tuple[i
     return values[pair], pair
 
 
+_GAP_SAMPLES = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
+
+
+def min_gap(b: float, l: float, theta: np.ndarray) -> tuple[float, tuple[int, int]]:
+    """The smallest distance between the boundaries of two links (units of ``a``) and that pair.
+
+    For messages, where a distance reads better than ``pair_clearance`` (whose scale is ``1 / b^2``
+    across a link): the boundaries sampled at 720 points each, so the distance is accurate to about
+    ``1e-5 max(1, b)``; 0 for links that overlap. ``(inf, (0, 0))`` for one link.
+    """
+    phi, r = link_angles(theta), centres(theta, l)
+    outline = ellipse_points(b, _GAP_SAMPLES)  # (samples, 2) in a link's frame
+    boundaries = [r[i] + outline @ rotation(phi[i]).T for i in range(len(phi))]
+    best, pair = math.inf, (0, 0)
+    for i in range(len(phi)):
+        for j in range(i + 1, len(phi)):
+            if pair_clearance(b, r[i], phi[i], r[j], phi[j]) <= 0.0:
+                return 0.0, (i, j)
+            d = float(np.sqrt(np.min(np.sum((boundaries[i][:, None, :] - boundaries[j][None, :, :]) ** 2, axis=-1))))
+            if d < best:
+                best, pair = d, (i, j)
+    return best, pair
+
+
 def check_configuration(b: float, l: float, theta) -> np.ndarray:
     """Validate ``(b, l, theta)`` and return ``theta`` as a float array.
 

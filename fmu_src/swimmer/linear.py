@@ -29,7 +29,7 @@ from scipy.linalg import expm
 from .added_mass import DEFAULT_TOL, Method, added_mass, choose_nodes
 from .inertia_model import chebyshev_coefficients, contact_free_half_width, inertia_model
 from .mass_matrix import generalised_parts
-from .params import check_chain, check_stiffness
+from .params import check_chain, check_stiffness, warn_unvalidated_b
 
 LOG = logging.getLogger(__name__)
 
@@ -84,6 +84,7 @@ def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float
         If the estimate stays above ``WORST_ACCURACY`` (the fluid data is not resolved).
     """
     b, l, n_links = check_chain(b, l, n_links)
+    warn_unvalidated_b(b)
     n = n_links - 1
     if n == 0:
         M = inertia_model(b, l, 1).evaluate(np.zeros(0)).matrix

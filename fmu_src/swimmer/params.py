@@ -5,11 +5,19 @@ Every public entry point of the package calls these before doing any work.
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
+LOG = logging.getLogger(__name__)
+
 MAX_LINKS = 12  #: largest chain the package accepts (dense solves grow as (3 N Q)^3)
+#: largest chain the linearisation (``swimmer stability``) takes: its contact-free box is found by
+#: sampling 9^(N-1) shapes, measured 2.6 s for 4 links, 23 s for 5 and over 3 minutes for 6
+MAX_LINKS_LINEAR = 5
+#: the aspect ratios the accuracy tables (docs/convergence.md, docs/generate_tables.py) cover
+B_VALIDATED = (0.01, 2.0)
 # The smallest values allowed where a bound is strict (b > 0, l > 1), as doubles: the FMU's model
 # description declares them as its min attributes, which FMI defines as inclusive.
 B_MIN = math.nextafter(0.0, math.inf)  #: b > 0
@@ -17,14 +25,20 @@ L_MIN = math.nextafter(1.0, math.inf)  #: l > 1
 K_MIN = 0.0  #: k_i >= 0
 
 
+def plain(value) -> str:
+    """``value`` as it reads in a message: numpy scalars as plain Python numbers (``-0.35``, not
+    ``np.float64(-0.35)``), other values by ``repr``."""
+    return repr(value.item() if isinstance(value, np.generic) else value)
+
+
 def check_finite(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise ``ValueError`` if it is not a finite real number."""
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}") from None
+        raise ValueError(f"{name} must be a finite real number, got {plain(value)}") from None
     if not math.isfinite(x):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+        raise ValueError(f"{name} must be a finite real number, got {plain(value)}")
     return x
 
 
@@ -36,6 +50,19 @@ def check_b(b: float) -> float:
     return b
 
 
+_WARNED_B: set[float] = set()
+
+
+def warn_unvalidated_b(b: float) -> None:
+    """Warn (once per process and value) when ``b`` lies outside ``B_VALIDATED``: the model runs
+    there, but its accuracy (added mass, conservation) has not been measured."""
+    if B_VALIDATED[0] <= b <= B_VALIDATED[1] or b in _WARNED_B:
+        return
+    _WARNED_B.add(b)
+    LOG.warning("b=%g lies outside [%g, %g], the aspect ratios whose accuracy docs/convergence.md measures: "
+                "the results are not validated there", b, *B_VALIDATED)
+
+
 def check_l(l: float) -> float:
     """Centre-to-hinge distance ``l``: finite and ``> a = 1`` (links must not overlap when straight)."""
     l = check_finite("l", l)
@@ -44,10 +71,10 @@ def check_l(l: float) -> float:
     return l
 
 
-def check_n_links(n_links: int) -> int:
-    """Number of links ``N``: an integer in ``[1, MAX_LINKS]``."""
-    if isinstance(n_links, bool) or not isinstance(n_links, (int, np.integer)) or not 1 <= n_links <= MAX_LINKS:
-        raise ValueError(f"number of links must be an integer in [1, {MAX_LINKS}], got {n_links!r}")
+def check_n_links(n_links: int, most: int = MAX_LINKS, why: str = "") -> int:
+    """Number of links ``N``: an integer in ``[1, most]`` (``why``: the reason for a smaller ``most``)."""
+    if isinstance(n_links, bool) or not isinstance(n_links, (int, np.integer)) or not 1 <= n_links <= most:
+        raise ValueError(f"number of links must be an integer in [1, {most}]{why}, got {plain(n_links)}")
     return int(n_links)
 
 
@@ -65,7 +92,7 @@ def check_vector(name: str, values, length: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} must have {length} entries (one per hinge), got {arr.size}")
     bad = ~np.isfinite(arr)
     if bad.any():
-        raise ValueError(f"{name} must be finite, got {name}[{int(np.argmax(bad))}] = {arr[bad][0]!r}")
+        raise ValueError(f"{name} must be finite, got {name}[{int(np.argmax(bad))}] = {plain(arr[bad][0])}")
     return arr
 
 
@@ -82,7 +109,7 @@ def check_stiffness(k, n_hinges: int) -> np.ndarray:
     k = check_vector("k", k, n_hinges)
     if (k < K_MIN).any():
         i = int(np.argmax(k < K_MIN))
-        raise ValueError(f"k{i + 1} (spring stiffness) must be >= 0, got {k[i]!r}")
+        raise ValueError(f"k{i + 1} (spring stiffness) must be >= 0, got {plain(k[i])}")
     return k
 
 
@@ -94,12 +121,15 @@ def check_positive(name: str, value: float) -> float:
     return x
 
 
-RTOL_RANGE = (1e-14, 1e-2)  #: relative tolerances the integrator accepts
+#: relative tolerances the integrator honours: scipy's DOP853 raises anything below 100 machine
+#: epsilons (2.2e-14) to that, with a warning
+RTOL_RANGE = (100 * float(np.finfo(float).eps), 1e-2)
 
 
 def check_rtol(rtol: float) -> float:
     """Integrator relative tolerance: finite, in ``RTOL_RANGE``."""
     rtol = check_finite("rtol", rtol)
     if not RTOL_RANGE[0] <= rtol <= RTOL_RANGE[1]:
-        raise ValueError(f"rtol must be in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}], got {rtol!r}")
+        raise ValueError(f"rtol must be in [{RTOL_RANGE[0]:.4g}, {RTOL_RANGE[1]:g}] (the integrator honours "
+                         f"nothing below 100 machine epsilons), got {rtol!r}")
     return rtol

@@ -7,12 +7,18 @@ on the dense output by Brent's method. A contact, or a failure inside a step (th
 cannot be evaluated: links about to touch, the added mass not resolvable to its tolerance, an
 integrator failure), stops the run with a ``SimulationError`` that says when and why and
 carries what was computed up to then.
+
+``simulate`` hands its samples on in fixed chunks as it goes (``SampleSink``, e.g. ``CsvWriter``),
+so that a run that is interrupted or stopped has written what it computed; a ``Watchdog`` stops
+a run that would take far longer than allowed, naming why it is slow.
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,12 +31,13 @@ from .params import check_positive, check_rtol, check_vector
 
 DEFAULT_RTOL = 1e-10
 ATOL_RATIO = 1e-2  #: absolute tolerance = ATOL_RATIO * rtol (the state's entries are O(0.1 .. 1))
+CHUNK = 64  #: samples per chunk handed on by ``simulate`` (fixed, so that the results do not depend on timing)
 
 
 class SimulationError(RuntimeError):
-    """A run stopped early. ``time`` is when; ``kind`` is ``"contact"`` (links touched) or
-    ``"integrator"`` (the integrator or the mass matrix failed); ``trajectory`` holds the samples
-    up to then (or ``None``)."""
+    """A run stopped early. ``time`` is when; ``kind`` is ``"contact"`` (links touched),
+    ``"integrator"`` (the integrator or the mass matrix failed) or ``"stalled"`` (the ``Watchdog``
+    stopped it); ``trajectory`` holds the samples up to then (or ``None``)."""
 
     def __init__(self, message: str, time: float, trajectory: "Trajectory | None" = None, kind: str = "integrator"):
         super().__init__(message)
@@ -88,12 +95,16 @@ class Trajectory:
 
     def write_csv(self, path) -> None:
         """Write the columns (header row, then one row per sample, 17 significant digits)."""
-        cols = self.columns()
-        with open(path, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(cols)
-            for row in np.column_stack(list(cols.values())):
-                writer.writerow([f"{v:.17g}" for v in row])
+        with CsvWriter(path, self.n) as writer:
+            writer(self)
+
+    @classmethod
+    def concatenate(cls, parts: "list[Trajectory]") -> "Trajectory":
+        """One trajectory of consecutive ``parts`` (its ``nfev`` the last part's)."""
+        conserved = Conserved(*(np.concatenate([getattr(p.conserved, f) for p in parts])
+                                for f in Conserved.__dataclass_fields__))
+        return cls(np.concatenate([p.t for p in parts]), np.concatenate([p.y for p in parts]), conserved,
+                   parts[0].n, parts[-1].nfev)
 
     def drift(self, body_length: float) -> dict[str, float]:
         """Largest deviations from the initial values: energy relative to ``E(0)``, linear momentum
@@ -101,6 +112,38 @@ class Trajectory:
         reference (a body at rest, or with no net momentum) leaves that drift absolute."""
         c = self.conserved
         return drift(c.E, c.px, c.py, c.h, body_length)
+
+
+#: what ``simulate`` hands each chunk of samples to
+SampleSink = Callable[[Trajectory], None]
+
+
+class CsvWriter:
+    """A ``SampleSink`` that appends each chunk to a CSV file (``Trajectory.columns``, 17 significant
+    digits) and flushes it, so that the file holds every sample handed on so far. A context manager."""
+
+    def __init__(self, path, n: int):
+        self.path, self.rows = path, 0
+        self._file = open(path, "w", newline="")
+        self._writer = csv.writer(self._file)
+        names = Trajectory(np.zeros(0), np.zeros((0, 2 * n + 6)), Conserved(*[np.zeros(0)] * 7), n, 0).columns()
+        self._writer.writerow(names)
+        self._file.flush()
+
+    def __call__(self, chunk: Trajectory) -> None:
+        for row in np.column_stack(list(chunk.columns().values())):
+            self._writer.writerow([f"{v:.17g}" for v in row])
+        self.rows += len(chunk.t)
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "CsvWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def drift(E, px, py, h, body_length: float) -> dict[str, float]:
@@ -114,6 +157,39 @@ def drift(E, px, py, h, body_length: float) -> dict[str, float]:
         "p": float(np.max(np.hypot(px - px[0], py - py[0])) / p0),
         "h": float(np.max(np.abs(h - h[0])) / (p0 * body_length)),
     }
+
+
+class Stalled(Exception):
+    """Raised by ``Watchdog.check`` inside a step: the run would take too long."""
+
+
+class Watchdog:
+    """A wall-clock limit on a run from ``t0`` to ``t_end``.
+
+    ``check(t)`` (at every right-hand side) raises ``Stalled`` once the run has used ``max_seconds``,
+    or earlier, after ``GRACE`` seconds, when the rate so far says that reaching ``t_end`` would take
+    longer than ``max_seconds`` in all. (It is called between evaluations, so a single evaluation
+    that takes longer, minutes for 12 links, is not cut short.)
+    """
+
+    GRACE = 10.0  #: seconds before the rate is judged
+
+    def __init__(self, max_seconds: float, t0: float, t_end: float):
+        self.max_seconds = check_positive("max_seconds", max_seconds)
+        self.t0, self.t_end = float(t0), float(t_end)
+        self.started = time.perf_counter()
+
+    def check(self, t: float) -> None:
+        """Raise ``Stalled`` if the run is, or would be, over its limit (see the class docstring)."""
+        elapsed = time.perf_counter() - self.started
+        if elapsed < min(self.GRACE, self.max_seconds):
+            return
+        done = t - self.t0
+        total = elapsed * (self.t_end - self.t0) / done if done > 0 else math.inf
+        if elapsed >= self.max_seconds or total > self.max_seconds:
+            estimate = "no step finished yet" if done <= 0 else f"at this rate t={self.t_end:g} needs {total:.3g} s"
+            raise Stalled(f"after {elapsed:.0f} s of wall clock the run is at t={t:.6g}; {estimate}, over the "
+                          f"limit of {self.max_seconds:g} s")
 
 
 class Stepper:
@@ -132,10 +208,14 @@ class Stepper:
         Relative tolerance of DOP853 (absolute tolerance ``ATOL_RATIO * rtol``).
     t0 : float
         Initial time.
+
+    ``watchdog`` (a ``Watchdog``, default ``None``) may be set at any time: it is consulted at every
+    right-hand side evaluation and stops a run that would take too long.
     """
 
     def __init__(self, swimmer: Swimmer, y0, rtol: float = DEFAULT_RTOL, t0: float = 0.0):
         self.swimmer = swimmer
+        self.watchdog: Watchdog | None = None
         self.rtol = check_rtol(rtol)
         y0 = check_vector("initial state", y0, 2 * swimmer.n + 6)
         value, pair = swimmer.clearance(y0)
@@ -147,11 +227,30 @@ class Stepper:
         relative[-3:] = 0.0
         # one solver for the whole trajectory: stepped on demand, sampled on its dense output
         try:
-            self._solver = DOP853(swimmer.rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
+            self._solver = DOP853(self._rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
         except (ValueError, np.linalg.LinAlgError) as err:  # its first evaluations failed
             raise SimulationError(f"the integrator could not start at t={self.t:.10g}: {err}", self.t) from err
         self._dense = None  # interpolant of the last accepted step
         self._interpolated: tuple = (None, {})  # (interpolant, {time: state}) of the last interpolate
+
+    def _rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        if self.watchdog is not None:
+            self.watchdog.check(t)
+        return self.swimmer.rhs(t, y)
+
+    def _stall_cause(self) -> str:
+        """Why the run is slow, for the watchdog's message."""
+        model, n = self.swimmer.model, self.swimmer.n
+        direct = getattr(model, "direct_calls", 0)
+        if direct:
+            return (f"the shape left the added-mass surrogate's box |theta| <= {model.half_width:.4g} rad, and every "
+                    f"right-hand side there needs direct fluid solves ({direct} so far); a wider box (theta range) "
+                    "avoids them")
+        if hasattr(model, "method"):
+            return (f"every right-hand side needs {1 + 4 * n} direct fluid solves ({model.method}, {n + 1} links; "
+                    "the surrogate serves 2 and 3 links with the automatic 'bie')")
+        return (f"the integrator's step size is {self._solver.h_abs:.3g} (a/U): the motion has a time scale that "
+                "short (stiff springs, a large velocity, or links about to touch)")
 
     def _absolute(self, relative: np.ndarray) -> np.ndarray:
         """The state (or rows of states) with the pose mapped from the initial pose's frame back to
@@ -242,6 +341,10 @@ class Stepper:
             t_old, y_old = solver.t, solver.y.copy()
             try:
                 message = solver.step()
+            except Stalled as err:
+                self.t, self.y = t_old, self._absolute(y_old)
+                raise SimulationError(f"stopped by the watchdog: {err}: {self._stall_cause()}", t_old,
+                                      kind="stalled") from None
             except (ValueError, np.linalg.LinAlgError) as err:
                 self.t, self.y = t_old, self._absolute(y_old)
                 kind = "contact" if isinstance(err, ContactError) else "integrator"
@@ -289,8 +392,15 @@ def output_times(t_end: float, dt_out: float) -> np.ndarray:
     return times if math.isclose(times[-1], t_end, rel_tol=1e-12) else np.append(times, t_end)
 
 
-def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: float = DEFAULT_RTOL) -> Trajectory:
+def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: float = DEFAULT_RTOL,
+             sink: SampleSink | None = None, max_seconds: float | None = None,
+             progress: Callable[[float], None] | None = None) -> Trajectory:
     """Integrate from ``y0`` at ``t = 0`` to ``t_end`` and sample every ``dt_out``.
+
+    ``sink`` receives the samples in consecutive chunks of ``CHUNK`` (the last one shorter) as they
+    are computed, and on any exit, an interrupt included, what is left; the trajectory returned is
+    those chunks joined. ``max_seconds``: a ``Watchdog`` limit (default none). ``progress`` is
+    called with the time of each sample.
 
     Raises
     ------
@@ -304,14 +414,40 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
     except SimulationError as err:  # it could not start: the run is its initial state
         first = np.asarray(y0, dtype=float)[None, :]
         err.trajectory = Trajectory(times[:1], first, swimmer.conserved(first), swimmer.n, 0)
+        if sink is not None:
+            sink(err.trajectory)
         raise
-    states = np.empty((times.size, len(stepper.y)))
-    for i, t in enumerate(times):
-        try:
-            states[i] = stepper.advance(t)
-        except SimulationError as err:
-            t_part = np.append(times[:i], err.time)
-            y_part = np.vstack((states[:i], stepper.y))
-            err.trajectory = Trajectory(t_part, y_part, swimmer.conserved(y_part), swimmer.n, stepper.nfev)
-            raise
-    return Trajectory(times, states, swimmer.conserved(states), swimmer.n, stepper.nfev)
+    if max_seconds is not None:
+        stepper.watchdog = Watchdog(max_seconds, 0.0, times[-1])
+    chunks: list[Trajectory] = []
+    pending_t: list[float] = []
+    pending_y: list[np.ndarray] = []
+
+    def hand_on() -> None:
+        if pending_t:
+            y = np.array(pending_y)
+            chunks.append(Trajectory(np.array(pending_t), y, swimmer.conserved(y), swimmer.n, stepper.nfev))
+            pending_t.clear()
+            pending_y.clear()
+            if sink is not None:
+                sink(chunks[-1])
+
+    try:
+        for t in times:
+            try:
+                state = stepper.advance(t)
+            except SimulationError as err:
+                pending_t.append(err.time)
+                pending_y.append(stepper.y.copy())
+                hand_on()
+                err.trajectory = Trajectory.concatenate(chunks)
+                raise
+            pending_t.append(float(t))
+            pending_y.append(state.copy())
+            if len(pending_t) == CHUNK:
+                hand_on()
+            if progress is not None:
+                progress(float(t))
+    finally:  # an interrupt (KeyboardInterrupt, SystemExit) keeps what was computed
+        hand_on()
+    return Trajectory.concatenate(chunks)

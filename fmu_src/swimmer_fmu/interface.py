@@ -121,7 +121,8 @@ def outputs(n_links: int) -> list[Variable]:
 
 LOG_CATEGORIES = {
     "swimmer.parameter": "a parameter or initial state is out of range (the call ends with an error status)",
-    "swimmer.contact": "two links touched during a step (the step ends with an error status)",
+    "swimmer.contact": "two links touched during a step: the run ends at contact (fmi2DoStep returns fmi2Discard, "
+                       "fmi2Terminated is true, fmi2LastSuccessfulTime is the time of contact)",
     "swimmer.integrator": "the integrator or the mass matrix failed during a step (error status)",
     "swimmer.usage": "a call was refused, and the instance left as it was: out of the FMI calling sequence, an "
                      "unknown value reference, a write to an output or a fixed parameter, a foreign or corrupt "

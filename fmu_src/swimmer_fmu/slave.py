@@ -110,6 +110,7 @@ class SwimmerSlave(Fmi2Slave):
         self._values = [0.0] * len(self._output_names)
         self._ahead: dict[float, tuple[list, list]] = {}  # time -> (state, outputs) for coming steps
         self._start_time = 0.0
+        self.stopped_at: float | None = None  #: when links touched, ending the run (read by the bridge)
         self._initialised = False
         self._swimmer: Swimmer | None = None
         self._stepper: Stepper | None = None
@@ -154,6 +155,11 @@ class SwimmerSlave(Fmi2Slave):
             y = stepper.advance(current_time + step_size)
         except SimulationError as err:
             self._show(stepper.y)
+            if err.kind == "contact":  # the run is over, not broken: fmi2Discard, and fmi2Terminated is true
+                self.log(f"{err}: the run ends there (fmi2Discard; fmi2Terminated is true; fmi2LastSuccessfulTime "
+                         f"and the outputs are at t={stepper.t:.10g})", Fmi2Status.warning, "swimmer.contact")
+                self.stopped_at = stepper.t
+                return False
             self._fail(f"swimmer.{err.kind}", f"{err} (the outputs hold the state at t={stepper.t:.10g})")
         except Exception as err:  # anything else is a bug: still an error status, with its reason
             self._fail("swimmer.integrator", f"unexpected {type(err).__name__} in the step from "

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import check_configuration, min_clearance
+from ..geometry import check_configuration, min_gap
 from .bie import added_mass_bie
 from .panels import added_mass_panels
 
@@ -118,12 +118,24 @@ def choose_nodes(b: float, l: float, theta, tol: float = DEFAULT_TOL) -> tuple[i
         if estimate <= tol:
             return nodes, estimate
         previous = current
-    clearance, pair = min_clearance(b, l, theta)
-    raise ValueError(
-        f"added mass did not reach tol={tol:g} with {NODE_LADDER[-1]} nodes per link (last change {estimate:.2e}); "
-        f"links {pair[0]} and {pair[1]} are nearly touching (clearance {clearance:.3g}): "
-        "ask for a looser tol or a less bent shape"
-    )
+    raise ValueError(f"added mass not resolved to tol={tol:g}: {NODE_LADDER[-1]} nodes per link still change it by "
+                     f"{estimate:.2e}; {_why_unresolved(b, l, theta)}. Ask for a fixed resolution instead, "
+                     "'bie:Q' (e.g. 'bie:128'; its accuracy is then not checked), or a less bent shape")
+
+
+def _why_unresolved(b: float, l: float, theta: np.ndarray) -> str:
+    """What makes the chain hard to resolve, for ``choose_nodes``'s message (a gap in units of ``a``)."""
+    gap, (i, j) = min_gap(b, l, theta)
+    angles = ", ".join(f"{v:.4g}" for v in theta)
+    bent = f"at theta = ({angles}) links {i} and {j} are {gap:.3g} apart"
+    shape = bent if np.any(theta) else "the chain is straight"
+    if gap > 0.05 and b > 1.0:
+        return f"{shape}, but the links are bluff (b={b:g}): narrow gaps between wide neighbours are hard to resolve"
+    if gap > 0.05 and b < 0.01:
+        return f"{shape}, but the links are very thin (b={b:g}): their sharp ends are hard to resolve"
+    if gap > 0.05:
+        return shape
+    return f"at theta = ({angles}) links {i} and {j} are nearly touching (gap {gap:.3g}, in units of a)"
 
 
 def added_mass(b: float, l: float, theta, method: "str | Method" = "bie", tol: float = DEFAULT_TOL) -> np.ndarray:

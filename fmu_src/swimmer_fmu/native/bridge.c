@@ -83,10 +83,12 @@ static int category_on(const Instance *in, const char *category) {
 }
 
 /* Pass a message to the host's logger: errors and warnings always, the rest if debug logging is on
-   for the category. Errors are printed to standard error too. */
+   for the category. Errors and warnings are printed to standard error too. */
 static void emit(const Instance *in, fmi2Status status, const char *category, const char *message) {
-    if (status == fmi2Error || status == fmi2Fatal) {
-        fprintf(stderr, "%s instance '%s': error [%s]: %s\n", in->model, in->name, category ? category : "", message);
+    if (status >= fmi2Warning) {
+        fprintf(stderr, "%s instance '%s': %s [%s]: %s\n", in->model, in->name,
+                status == fmi2Warning ? "warning" : status == fmi2Discard ? "discard" : "error",
+                category ? category : "", message);
         fflush(stderr);
     }
     if (!in->callbacks.logger || (status < fmi2Warning && !category_on(in, category))) return;
@@ -453,6 +455,12 @@ static fmi2Status do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean n
         in->last_time = t + h;
         return leave(gil, fmi2OK);
     }
+    /* the slave stopped within the step (links touched): it says when, and the run is over */
+    PyObject *stopped = PyObject_GetAttrString(in->slave, "stopped_at");
+    double when = stopped ? PyFloat_AsDouble(stopped) : -1.0;
+    Py_XDECREF(stopped);
+    PyErr_Clear();
+    if (when >= t) in->last_time = when;
     in->state = STEP_FAILED;
     return leave(gil, fmi2Discard);
 }
@@ -741,7 +749,8 @@ static fmi2Status cancel_step(fmi2Component c) {
     return unsupported(c, "fmi2CancelStep", "no step is in progress: fmi2DoStep never returns fmi2Pending");
 }
 
-/* fmi2Get*Status: the last successful time and "not terminated" are known; nothing else applies. */
+/* fmi2Get*Status: the last successful time, and whether the run is over (after fmi2Discard: links
+   touched); nothing else applies. */
 static fmi2Status status_query(fmi2Component c, const char *function, fmi2StatusKind kind, void *value,
                                fmi2StatusKind served) {
     PyGILState_STATE gil;
@@ -754,7 +763,7 @@ static fmi2Status status_query(fmi2Component c, const char *function, fmi2Status
         return leave(gil, fmi2Discard);
     }
     if (kind == fmi2LastSuccessfulTime) *(fmi2Real *)value = in->last_time;
-    else *(fmi2Boolean *)value = fmi2False;
+    else *(fmi2Boolean *)value = in->state == STEP_FAILED ? fmi2True : fmi2False; /* a discarded step ends the run */
     return leave(gil, fmi2OK);
 }
 

@@ -1,0 +1,39 @@
+"""Output paths checked before the work starts, so that a long run never fails at its end."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+
+def check_folder(option: str, folder) -> Path:
+    """Make sure ``folder`` exists (creating it and its parents) and that a file can be written in it.
+
+    Raises ``ValueError`` naming ``option``, the path and the reason (a file in the way, no permission).
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), folder)
+        raise ValueError(f"{option} {folder}: {blocker} is a file, not a folder") from None
+    except OSError as err:
+        raise ValueError(f"{option} {folder}: cannot create the folder: {err.strerror}") from None
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as err:
+        raise ValueError(f"{option} {folder}: cannot write in this folder: {err.strerror}") from None
+    return folder
+
+
+def check_file(option: str, path) -> Path:
+    """Make sure the file ``path`` can be written (see ``check_folder``; an existing file must be writable)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{option} {path}: is a folder; give a file name")
+    check_folder(option, path.parent)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ValueError(f"{option} {path}: the file exists and is not writable")
+    return path
