@@ -15,7 +15,7 @@ def check_folder(option: str, folder) -> Path:
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
+    except (FileExistsError, NotADirectoryError):
         blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), folder)
         raise ValueError(f"{option} {folder}: {blocker} is a file, not a folder") from None
     except OSError as err:
