@@ -14,7 +14,9 @@ Thresholds (the README explains them):
   linear dynamics differ has an ``O(eps)`` error, a ratio near 2.
 - symmetry and communication steps, ``SAME = 1e-9`` relative to each variable's scale
   ``max(1, max |value|)``: the same trajectory, to about ten times the integration tolerance.
-- state: a restored run must repeat every output exactly (bit for bit).
+- state: a restored run must repeat every output exactly (bit for bit). Not applicable
+  (status ``n/a``) to an FMU whose model description says it cannot get and set or serialise
+  its state (``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` "false"): conforming, untested.
 """
 
 from __future__ import annotations
@@ -39,8 +41,9 @@ GROWTH = 2.0  #: "bounded": max |theta1| over the second half at most this times
 
 @dataclass
 class Check:
-    """One check's result: ``passed`` is ``None`` for a check that does not apply (skipped);
-    ``figure`` is ``None`` when its run did not complete."""
+    """One check's result: ``passed`` is ``None`` for a check that was not run: skipped (the
+    point does not allow it), or not applicable (``applicable`` false: the FMU declares it does
+    not offer what the check tests); ``figure`` is ``None`` when its run did not complete."""
 
     name: str
     scenario: str
@@ -48,10 +51,13 @@ class Check:
     threshold: str
     passed: bool | None
     note: str = ""
+    applicable: bool = True
 
     @property
     def status(self) -> str:
-        return "skip" if self.passed is None else "pass" if self.passed else "FAIL"
+        if self.passed is None:
+            return "skip" if self.applicable else "n/a"
+        return "pass" if self.passed else "FAIL"
 
     def as_dict(self) -> dict:
         return {"check": self.name, "scenario": self.scenario, "figure": self.figure, "threshold": self.threshold,
@@ -96,10 +102,12 @@ def linear_error(outcome: Outcome, fmu: SwimmerFMU, lin: Linearisation, directio
     return np.max(np.abs(measured - reference), axis=1)
 
 
-def linear(runs: dict[float, Outcome], fmu: SwimmerFMU, lin: Linearisation, mode: int) -> Check:
-    """``O(eps^2)`` agreement with the linearised model along mode ``mode`` (0-based)."""
+def linear(runs: dict[float, Outcome], fmu: SwimmerFMU, lin: Linearisation, mode: int, at: str = "") -> Check:
+    """``O(eps^2)`` agreement with the linearised model along mode ``mode`` (0-based); ``at``
+    names the point in the check's name when it is not the requested one (``b=.., k=..``)."""
     lo, hi = RATIO
-    name = f"linearised reference: mode {mode + 1} (frequency {lin.frequencies[mode]:.5g}), error ratio as eps halves"
+    name = (f"linearised reference{f' at {at}' if at else ''}: mode {mode + 1} "
+            f"(frequency {lin.frequencies[mode]:.5g}), error ratio as eps halves")
     big, small = (runs[eps] for eps in EPSILONS)
     for outcome in (big, small):
         if not outcome.ok:
@@ -168,6 +176,15 @@ def state(outcome: Outcome) -> list[Check]:
         out.append(Check(name, outcome.scenario.name, figure, "== 0", exact,
                          f"{len(repeat['time'])} communication points after t={repeat['time'][0]:g}"))
     return out
+
+
+def state_not_applicable(fmu: SwimmerFMU) -> list[Check]:
+    """The two state checks, not applicable: the model description says the state cannot be
+    saved or serialised (``fmu.missing_state_support`` names the flag); the scenario is not run."""
+    return [Check(f"consistency: state saved and restored ({label}) repeats the run bit for bit", "state", None,
+                  "== 0", None, f"not applicable: the model description says {fmu.missing_state_support}",
+                  applicable=False)
+            for label in ("same instance", "new instance")]
 
 
 def clean_exits(outcomes: list[Outcome]) -> Check:

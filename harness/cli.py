@@ -2,19 +2,45 @@
 
     harness validate FMU [FMU ..] [--b B] [--k K ..] [--json REPORT] [--html DIR] [--timeout S]
 
+Before any work it refuses a file given twice and checks that every output path can be written
+(its folder exists or can be created, and a file can be made in it). With several FMUs the HTML
+reports go to ``DIR/<model name>/``, ``DIR/<model name>-2/`` for a second FMU of the same name, and
+so on. The JSON report lists the FMUs in the command line's order, keyed by path (see
+``harness.report.document``).
+
 Exit status: 0 if every check passed, 1 if a check failed, 2 if an FMU could not be validated
-(not an FMU, variables missing, it does not start, hangs or crashes) or the arguments are wrong.
+(not an FMU, variables missing, it does not start, hangs or crashes) or the arguments are wrong
+(an FMU given twice, an output path that cannot be written), 130 after SIGINT (Ctrl-C) and 143
+after SIGTERM: the scenario processes are killed and the reports written hold the FMUs done so
+far, the interrupted one marked incomplete (never passed).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from pathlib import Path
+
+from swimmer.outputs import check_file, check_folder
 
 from .fmu_interface import InterfaceError
 
 EXIT_PASS, EXIT_FAIL, EXIT_UNUSABLE = 0, 1, 2
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  #: 128 + the signal's number, as a shell reports it
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived (raised in the main thread by the harness's handler)."""
+
+    def __init__(self, signal_name: str):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+def _on_signal(signum, frame):
+    raise Interrupted(signal.Signals(signum).name)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -25,11 +51,13 @@ def _parser() -> argparse.ArgumentParser:
                                    "check conservation, the linearised model, symmetry and consistency.")
     v.add_argument("fmus", nargs="+", type=Path, metavar="FMU")
     v.add_argument("--b", type=float, default=None, help="aspect ratio for the scenarios (default: per link count, "
-                   "a linearly stable point: 2 for one link, 0.1 otherwise)")
+                   "a linearly stable point: 2 for one link, 0.1 otherwise; at an unstable point the linear "
+                   "check runs at the default point instead)")
     v.add_argument("--k", type=float, nargs="+", default=None,
                    help="spring stiffness, one for every hinge or one per hinge (default 0.35 for two links, 0.6)")
     v.add_argument("--json", type=Path, default=None, help="write the JSON report here")
-    v.add_argument("--html", type=Path, default=None, help="write the HTML report(s) with figures into this folder")
+    v.add_argument("--html", type=Path, default=None, help="write the HTML report(s) with figures into this folder "
+                   "(with several FMUs: one subfolder per FMU, named after its model)")
     v.add_argument("--timeout", type=float, default=60.0,
                    help="seconds of stepping allowed per scenario; a slower run stops there and fails its checks "
                         "(default 60; a correct run takes 1 to 5 s)")
@@ -38,35 +66,131 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _error(message: str) -> int:
+    print(f"harness: error: {message}", file=sys.stderr)
+    return EXIT_UNUSABLE
+
+
+def repeated_fmu(paths: list[Path]) -> str | None:
+    """Why the FMU list is refused: a file given twice (by the same or another path); else ``None``."""
+    seen = {}
+    for path in paths:
+        try:
+            status = path.stat()
+            key = (status.st_dev, status.st_ino)
+        except OSError:
+            key = path.resolve()
+        if key in seen:
+            same = "" if str(seen[key]) == str(path) else f" (as {seen[key]} and {path})"
+            return f"{path}: the same file is given twice{same}: give each FMU once"
+        seen[key] = path
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.timeout <= 0 or args.workers < 1:
-        print("harness: error: --timeout must be > 0 and --workers >= 1", file=sys.stderr)
-        return EXIT_UNUSABLE
+        return _error("--timeout must be > 0 and --workers >= 1")
+    repeated = repeated_fmu(args.fmus)
+    if repeated:
+        return _error(repeated)
+    try:
+        if args.json is not None:
+            check_file("--json", args.json)
+        if args.html is not None:
+            check_folder("--html", args.html)
+    except ValueError as err:
+        return _error(str(err))
+    handled = (signal.SIGINT, signal.SIGTERM)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.signal(s, _on_signal) for s in handled} if main_thread else {}
+    try:
+        return _run(args)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _run(args) -> int:
     from . import report as reports
+    from .fmu_interface import inspect_fmu
+    from .scenarios import stop_runs
     from .validate import ValidationError, validate
 
-    done, status = [], EXIT_PASS
-    for path in args.fmus:
-        try:
-            result = validate(path, args.b, args.k, args.timeout, args.workers, progress=not args.quiet)
-        except (InterfaceError, ValidationError, ValueError) as err:
-            print(f"harness: error: {err}", file=sys.stderr)
-            status = EXIT_UNUSABLE
-            continue
-        print(reports.table(result), flush=True)
-        done.append(result)
-        if not result.passed and status == EXIT_PASS:
-            status = EXIT_FAIL
-        if args.html is not None:
-            folder = args.html / result.fmu.model_name if len(args.fmus) > 1 else args.html
-            print(f"  report: {reports.write_html(result, folder)}")
-    if args.json is not None and done:
-        reports.write_json(done, args.json)
-        print(f"JSON report: {args.json}")
-    if len(done) > 1:
-        print("summary: " + ", ".join(f"{r.fmu.model_name} {'PASS' if r.passed else 'FAIL'}" for r in done))
+    names: list[str | None] = [None] * len(args.fmus)
+    labels = [str(path) for path in args.fmus]
+    entries: list[dict | None] = [None] * len(args.fmus)
+    status, current = EXIT_PASS, 0
+    try:
+        for i, path in enumerate(args.fmus):  # model names for the HTML folders (milliseconds each)
+            try:
+                names[i] = inspect_fmu(path).model_name
+            except (InterfaceError, ValueError, OSError):
+                pass
+        folders = reports.unique_folders(names)
+        repeated = {n for n in names if n is not None and names.count(n) > 1}
+        labels = [f"{n} ({p})" if n in repeated else (n or str(p)) for n, p in zip(names, args.fmus, strict=True)]
+        for i, path in enumerate(args.fmus):
+            current = i
+            try:
+                result = validate(path, args.b, args.k, args.timeout, args.workers, progress=not args.quiet)
+            except (InterfaceError, ValidationError, ValueError) as err:
+                print(f"harness: error: {err}", file=sys.stderr)
+                status = EXIT_UNUSABLE
+                entries[i] = reports.unfinished_entry(Path(path).resolve(), names[i], "UNUSABLE", str(err))
+                continue
+            print(reports.table(result), flush=True)
+            page = None
+            if args.html is not None:
+                folder = args.html / folders[i] if len(args.fmus) > 1 else args.html
+                page = reports.write_html(result, folder)
+                print(f"  report: {page}")
+            entries[i] = reports.entry(result, page)
+            if not result.passed and status == EXIT_PASS:
+                status = EXIT_FAIL
+        current = None
+    except KeyboardInterrupt as stop:  # Interrupted (SIGINT, SIGTERM), or a KeyboardInterrupt of Python's
+        for s in (signal.SIGINT, signal.SIGTERM):  # no second interrupt while cleaning up
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(s, signal.SIG_IGN)
+        stop_runs()  # whatever is still running (normally killed already on the way out)
+        name = getattr(stop, "signal_name", "SIGINT")
+        for j in range(current if current is not None else len(args.fmus), len(args.fmus)):
+            why = f"incomplete: interrupted by {name}" if j == current else f"not started: interrupted by {name}"
+            entries[j] = reports.unfinished_entry(Path(args.fmus[j]).resolve(), names[j], why)
+        if current is not None:
+            print(f"  {labels[current]}: INCOMPLETE (interrupted by {name})", flush=True)
+        written = _write_json(reports, args, entries, EXIT_SIGNAL.get(name, 130), name)
+        _summary(entries, labels)
+        where = f": partial report written to {args.json}" if written else ""
+        print(f"harness: interrupted ({name}){where}", file=sys.stderr)
+        return EXIT_SIGNAL.get(name, 130)
+    if _write_json(reports, args, entries, status) is False:
+        status = EXIT_UNUSABLE
+    _summary(entries, labels)
     return status
+
+
+def _write_json(reports, args, entries, status, interrupted=None) -> bool | None:
+    """Write the JSON report if asked (``None`` if not); ``False`` (with a message) if it failed."""
+    if args.json is None:
+        return None
+    try:
+        reports.write_json(entries, args.json, status, interrupted)
+    except OSError as err:
+        print(f"harness: error: --json {args.json}: {err.strerror or err}", file=sys.stderr)
+        return False
+    if interrupted is None:
+        print(f"JSON report: {args.json}")
+    return True
+
+
+def _summary(entries: list[dict], labels: list[str]) -> None:
+    if len(entries) > 1:
+        word = {True: "PASS", False: "FAIL"}
+        print("summary: " + ", ".join(
+            f"{label} {word[e['passed']] if e['complete'] else e['verdict'].split(':')[0].upper()}"
+            for label, e in zip(labels, entries, strict=True)))
 
 
 if __name__ == "__main__":

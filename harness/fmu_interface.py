@@ -1,11 +1,15 @@
 """What the harness needs of an FMU: the swimmer interface's variable names, read through fmpy.
 
 Any FMU with these names can be validated, ours or someone else's. The number of links is read
-off the hinge outputs ``theta1 .. thetan``.
+off the hinge outputs ``theta1 .. thetan``. Where fmpy cannot read a model description, the
+harness reads the XML itself to say what is wrong (``diagnose``): no ``modelDescription.xml``,
+XML that is not well formed, ``<ModelStructure>`` indices past the last ``ScalarVariable``, or
+the interface's variables that are missing.
 """
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +19,7 @@ from fmpy import read_model_description
 PARAMETERS = ("b", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start")
 OUTPUTS = ("x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "px", "py", "h")
 WITH_HINGES = ("l", "V")  #: what a chain has and one rigid link does not
+MODEL_DESCRIPTION = "modelDescription.xml"
 
 
 class InterfaceError(ValueError):
@@ -23,13 +28,17 @@ class InterfaceError(ValueError):
 
 @dataclass(frozen=True)
 class SwimmerFMU:
-    """An FMU file and what its model description says: links, and the start value of ``l`` (1.1
-    for one link, which has no hinge)."""
+    """An FMU file and what its model description says: links, the start value of ``l`` (1.1
+    for one link, which has no hinge), its GUID, and the co-simulation capability flags that
+    the harness relies on (``canGetAndSetFMUstate``, ``canSerializeFMUstate``)."""
 
     path: Path
     model_name: str
     n_links: int
     l: float
+    guid: str = ""
+    can_get_and_set_state: bool = True
+    can_serialize_state: bool = True
 
     @property
     def n(self) -> int:
@@ -43,6 +52,63 @@ class SwimmerFMU:
         return (["u", "v", "Omega"] + [f"theta{i}" for i in range(1, n + 1)]
                 + [f"dtheta{i}" for i in range(1, n + 1)] + ["x", "y", "beta"])
 
+    @property
+    def missing_state_support(self) -> str:
+        """Which capability flags say the FMU's state cannot be saved or serialised ('' if none does)."""
+        off = [name for name, value in (("canGetAndSetFMUstate", self.can_get_and_set_state),
+                                        ("canSerializeFMUstate", self.can_serialize_state)) if not value]
+        return " and ".join(f'{name}="false"' for name in off)
+
+
+def interface_names(names) -> list[str]:
+    """The swimmer interface's variable names for an FMU with these variable names (links read
+    off ``theta1 ..``), in the interface's order."""
+    names = set(names)
+    n = 0
+    while f"theta{n + 1}" in names:
+        n += 1
+    wanted = list(PARAMETERS) + list(OUTPUTS) + (list(WITH_HINGES) if n else [])
+    wanted += [f"{p}{i}" for i in range(1, n + 1) for p in ("k", "theta", "dtheta")]
+    wanted += [f"{p}{i}_start" for i in range(1, n + 1) for p in ("theta", "dtheta")]
+    return wanted
+
+
+def diagnose(path: Path) -> str | None:
+    """What is wrong with the model description of the archive ``path``, read with the standard
+    library's XML parser (for when fmpy fails with a bare error); ``None`` if nothing found."""
+    with zipfile.ZipFile(path) as archive:
+        members = archive.namelist()
+        if MODEL_DESCRIPTION not in members:
+            shown = ", ".join(members[:5]) + (", .." if len(members) > 5 else "")
+            return f"the archive has no file of that name (its files: {shown or 'none'})"
+        text = archive.read(MODEL_DESCRIPTION)
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as err:
+        return f"not well-formed XML: {err}"
+    if root.tag != "fmiModelDescription":
+        return f"its root element is <{root.tag}>, not <fmiModelDescription>"
+    variables = root.findall("./ModelVariables/ScalarVariable")
+    problems, bad, sections = [], [], []
+    structure = root.find("ModelStructure")
+    for section in [] if structure is None else list(structure):
+        for unknown in section.findall("Unknown"):
+            refs = [unknown.get("index", "")] + (unknown.get("dependencies") or "").split()
+            wrong = [r for r in refs if not (r.isdigit() and 1 <= int(r) <= len(variables))]
+            bad += [r for r in wrong if r not in bad]
+            if wrong and section.tag not in sections:
+                sections.append(section.tag)
+    if bad:
+        problems.append(f"<ModelStructure> refers to variable index {bad[0]}"
+                        + (f" (and {len(bad) - 1} more)" if len(bad) > 1 else "")
+                        + f" but there are only {len(variables)} ScalarVariables"
+                        + f" (in {', '.join(f'<{t}>' for t in sections)})")
+    names = [v.get("name") for v in variables]
+    missing = [name for name in interface_names(names) if name not in names]
+    if missing:
+        problems.append(f"it lacks variables of the swimmer interface: {', '.join(missing)}")
+    return "; ".join(problems) or None
+
 
 def inspect_fmu(path: str | Path) -> SwimmerFMU:
     """Read ``path``'s model description and check it has the swimmer interface.
@@ -50,10 +116,16 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
     Raises
     ------
     InterfaceError
-        Not a file, not a zip archive, no model description, not co-simulation, or variables
-        missing (all of them are named).
+        Not a file (a directory, an extracted FMU, nothing), not a zip archive, no model
+        description or one that cannot be read (what is wrong is named), not co-simulation, or
+        variables missing (all of them are named).
     """
     path = Path(path).resolve()  # the scenarios run in other working directories
+    if path.is_dir():
+        if (path / MODEL_DESCRIPTION).is_file():
+            raise InterfaceError(f"{path}: is a directory (an extracted FMU: it has {MODEL_DESCRIPTION}), "
+                                 "not an .fmu file: give the .fmu archive itself")
+        raise InterfaceError(f"{path}: is a directory, not an .fmu file")
     if not path.is_file():
         raise InterfaceError(f"{path}: no such file")
     if not zipfile.is_zipfile(path):
@@ -61,18 +133,22 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as err:  # fmpy raises plain exceptions of several kinds for bad archives
-        raise InterfaceError(f"{path}: not an FMU: cannot read its modelDescription.xml ({err})") from None
+        try:
+            why = diagnose(path)
+        except Exception:  # the diagnosis is a courtesy: never a traceback of its own
+            why = None
+        raise InterfaceError(f"{path}: not an FMU: cannot read its {MODEL_DESCRIPTION}: "
+                             + (why if why else f"fmpy: {err}")) from None
     if md.coSimulation is None:
         raise InterfaceError(f"{path}: not a co-simulation FMU (the harness drives co-simulation FMUs)")
     variables = {v.name: v for v in md.modelVariables}
+    missing = [name for name in interface_names(variables) if name not in variables]
+    if missing:
+        raise InterfaceError(f"{path}: the FMU lacks variables of the swimmer interface: {', '.join(missing)}")
     n = 0
     while f"theta{n + 1}" in variables:
         n += 1
-    wanted = list(PARAMETERS) + list(OUTPUTS) + (list(WITH_HINGES) if n else [])
-    wanted += [f"{p}{i}" for i in range(1, n + 1) for p in ("k", "theta", "dtheta")]
-    wanted += [f"{p}{i}_start" for i in range(1, n + 1) for p in ("theta", "dtheta")]
-    missing = [name for name in wanted if name not in variables]
-    if missing:
-        raise InterfaceError(f"{path}: the FMU lacks variables of the swimmer interface: {', '.join(missing)}")
     start = variables["l"].start if n else None  # (one link: l plays no part)
-    return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else 1.1)
+    cs = md.coSimulation
+    return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else 1.1, md.guid or "",
+                      bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate))

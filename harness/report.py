@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -32,18 +33,50 @@ def table(report: Report) -> str:
         lines.append(f"  {c.status:6}  {c.name:{width}}  {_figure_text(c.figure):>10}  {c.threshold}")
         if c.passed is False or c.passed is None:
             lines.append(f"  {'':6}  {'':{width}}  {c.note}")
-    failed = sum(c.passed is False for c in report.checks)
-    verdict = "PASS" if report.passed else f"FAIL ({failed} of {len(report.checks)} checks)"
     times = ", ".join(f"{k} {v:.1f} s" for k, v in report.timings.items())
     lines += [f"  note: {note}" for note in report.notes]
-    lines.append(f"  {report.fmu.model_name}: {verdict}; {times}")
+    lines.append(f"  {report.fmu.model_name}: {report.verdict()}; {times}")
     return "\n".join(lines)
 
 
-def write_json(reports: list[Report], path: Path) -> None:
-    """One entry per FMU, each with one entry per check (figure, threshold, pass/fail, note)."""
+#: version of the JSON report's layout (``write_json``); 1 was ``{model name: entry}``
+JSON_LAYOUT = 2
+
+
+def entry(report: Report, page: Path | None = None) -> dict:
+    """The JSON entry of a validated FMU (``Report.as_dict``, ``error`` null, the HTML page)."""
+    return {**report.as_dict(), "error": None, "html": None if page is None else str(page)}
+
+
+def unfinished_entry(path: Path, model: str | None, why: str, error: str | None = None) -> dict:
+    """The JSON entry of an FMU without a report: unusable (``error``), interrupted or not started
+    (``why``); never passed."""
+    return {"fmu": str(path), "model": model, "complete": False, "passed": False, "verdict": why,
+            "error": error, "html": None, "checks": []}
+
+
+def document(entries: list[dict], exit_status: int, interrupted: str | None = None) -> dict:
+    """The JSON report (layout ``JSON_LAYOUT``): ``passed`` (every FMU validated completely and
+    passed), ``complete`` (not interrupted, every FMU has a report), ``interrupted`` (``null`` or
+    the signal's name), ``exit_status``, and ``fmus``: one entry per FMU, in the command line's
+    order, each with its ``fmu`` path (the key: a model name may repeat), ``model``, ``complete``,
+    ``passed``, ``verdict``, ``error`` and its checks."""
+    complete = interrupted is None and all(e["complete"] for e in entries)
+    return {"layout": JSON_LAYOUT, "passed": bool(entries) and complete and all(e["passed"] for e in entries),
+            "complete": complete, "interrupted": interrupted, "exit_status": exit_status, "fmus": entries}
+
+
+def write_json(entries: list[dict | Report], path: Path, exit_status: int | None = None,
+               interrupted: str | None = None) -> None:
+    """Write ``document(entries, ..)`` to ``path`` (whole or not at all: through a temporary file);
+    a ``Report`` among ``entries`` stands for its ``entry``. ``exit_status`` defaults to 0 or 1."""
+    entries = [entry(e) if isinstance(e, Report) else e for e in entries]
+    if exit_status is None:
+        exit_status = 0 if all(e["passed"] for e in entries) else 1
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({r.fmu.model_name: r.as_dict() for r in reports}, indent=1))
+    part = path.with_name(path.name + ".part")
+    part.write_text(json.dumps(document(entries, exit_status, interrupted), indent=1))
+    part.replace(path)
 
 
 def _save(fig: Figure, path: Path) -> str:
@@ -80,19 +113,21 @@ def figures(report: Report, folder: Path) -> list[tuple[str, str]]:
         out.append(("Energy exchange between the body, the fluid and the springs, and the relative error of E",
                     plots.plot_energy(run, folder / "energy.png", title).name))
 
-    lin = report.linearisation
-    if lin.directions:
+    lin = report.linear_reference
+    if lin is not None and lin.directions:
         fig = Figure(figsize=(6.5, 4))
         ax = fig.add_subplot()
         for mode, direction in enumerate(lin.directions):
             for eps, style in zip(EPSILONS, ("-", "--"), strict=True):
-                run = report.outcomes[f"linear/mode{mode + 1}/{eps:g}"]
+                run = report.outcomes[f"{report.linear_prefix}/mode{mode + 1}/{eps:g}"]
                 if run.ok:
                     err = linear_error(run, fmu, lin, direction, eps)
                     ax.semilogy(run["time"][1:], err[1:] / eps**2, style, lw=0.8,
                                 label=f"mode {mode + 1}, eps={eps:g}")
+        at = report.linear_at or {}
+        where = "" if at.get("requested", True) else f" at b={at['b']:g}" + (f", k={at['k']}" if at["k"] else "")
         ax.set(xlabel="t / (a/U)", ylabel="|nonlinear - linear| / eps^2",
-               title="Error against expm(A t), scaled by eps^2")
+               title=f"Error against expm(A t){where}, scaled by eps^2")
         ax.legend(fontsize=7)
         out.append(("Deviation from expm(A t): scaled by eps^2 the two amplitudes' curves coincide",
                     _save(fig, folder / "linear_error.png")))
@@ -103,13 +138,15 @@ def write_html(report: Report, folder: Path) -> Path:
     """``folder/index.html``: the table of checks and the figures."""
     pictures = figures(report, folder)
     rows = "\n".join(
-        f"<tr class='{c.status.lower()}'><td>{c.status}</td><td>{html.escape(c.name)}</td>"
+        f"<tr class='{'skip' if c.passed is None else c.status.lower()}'><td>{c.status}</td>"
+        f"<td>{html.escape(c.name)}</td>"
         f"<td>{_figure_text(c.figure)}</td><td>{html.escape(c.threshold)}</td><td>{html.escape(c.note)}</td></tr>"
         for c in report.checks)
     images = "\n".join(f"<figure><img src='{name}' alt='{html.escape(caption)}'><figcaption>{html.escape(caption)}"
                        "</figcaption></figure>" for caption, name in pictures)
     times = "".join(f"<li>{html.escape(k)}: {v:.1f} s</li>" for k, v in report.timings.items())
     verdict = "PASS" if report.passed else "FAIL"
+    linear_note = f"<p><strong>{html.escape(report.linear_note)}</strong></p>" if report.linear_note else ""
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{report.fmu.model_name}: {verdict}</title>
 <style>body{{font-family:sans-serif;max-width:70em;margin:2em auto}} table{{border-collapse:collapse}}
@@ -120,6 +157,7 @@ tr.skip td{{color:#777}} img{{max-width:100%}}</style></head><body>
 l = {report.fmu.l:g}. Reference model: {html.escape(report.reference)}.
 Linearisation at the coast: {"stable" if report.linearisation.stable else "unstable"},
 frequencies {", ".join(f"{f:.5g}" for f in report.linearisation.frequencies) or "-"}.</p>
+{linear_note}
 <table><tr><th>status</th><th>check</th><th>figure</th><th>threshold</th><th>note</th></tr>
 {rows}</table>
 {"".join(f"<p>Note: {html.escape(n)}</p>" for n in report.notes)}
@@ -130,3 +168,19 @@ frequencies {", ".join(f"{f:.5g}" for f in report.linearisation.frequencies) or 
     path = folder / "index.html"
     path.write_text(page)
     return path
+
+
+def unique_folders(names: list[str | None]) -> list[str]:
+    """A folder name per FMU, in order: its model name (characters other than letters, digits,
+    ``._-`` made ``_``; ``fmu`` for none), with ``-2``, ``-3``, .. for a repeated one, skipping
+    names that another FMU's model has."""
+    names = [re.sub(r"[^A-Za-z0-9._-]", "_", name or "fmu").lstrip(".") or "fmu" for name in names]
+    models, used, out = set(names), set(), []
+    for name in names:
+        folder, i = name, 1
+        while folder in used or (folder != name and folder in models):
+            i += 1
+            folder = f"{name}-{i}"
+        used.add(folder)
+        out.append(folder)
+    return out

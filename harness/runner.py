@@ -17,7 +17,12 @@ SPEC (JSON object):
                    current step, keeping what it recorded (error call "deadline")
     save_at        optional time: at the first communication point at or after it, get and
                    serialise the FMU state; after the run, restore it into the same instance
-                   and into a fresh one and repeat the rest of the run in each
+                   and into a fresh one and repeat the rest of the run in each. Refused (a
+                   setup error) for an FMU whose model description says
+                   canGetAndSetFMUstate or canSerializeFMUstate "false"
+    extract_to     optional folder (created) to unpack the FMU into (default: a temporary
+                   folder); ``harness.scenarios`` puts it in the run's own temporary folder, so
+                   that it goes even when the process is killed
 
 RESULT (JSON object): ``time`` (communication points), ``values`` {name: [...]}, ``error`` (null,
 or {call, message, time} of the first FMI call that failed), ``log`` ([status, category,
@@ -96,7 +101,12 @@ class Session:
         self.md = read_model_description(self.path, validate=False)
         if self.md.coSimulation is None:
             raise ValueError(f"{self.path} is not a co-simulation FMU")
-        self.unzipdir = extract(self.path)
+        if spec.get("save_at") is not None:
+            cs = self.md.coSimulation
+            off = [name for name in ("canGetAndSetFMUstate", "canSerializeFMUstate") if not getattr(cs, name)]
+            if off:
+                raise ValueError(f"save_at asked of an FMU that declares {' and '.join(off)} false")
+        self.unzipdir = extract(self.path, unzipdir=spec.get("extract_to"))
         self.vars = {v.name: v for v in self.md.modelVariables}
         experiment = self.md.defaultExperiment
         self.start = float(experiment.startTime) if experiment and experiment.startTime is not None else 0.0

@@ -12,20 +12,30 @@ measure is the model's conservation, not the integrator's error; the others use 
   bluff links neither start nor swing into contact (one link: ``v = Omega = 0.5``).
 - ``symmetry``: ``base`` started from the pose ``(3, -2, 0.7)``.
 - ``steps``: ``base`` with communication step 0.037.
-- ``state``: ``base`` to T = 50, its state saved at t = 30 and restored (same and new instance).
+- ``state``: ``base`` to T = 50, its state saved at t = 30 and restored (same and new instance);
+  only for an FMU whose model description says ``canGetAndSetFMUstate`` and
+  ``canSerializeFMUstate`` "true" (otherwise the state checks do not apply).
 - ``linear/<mode>/<eps>``: the coast plus ``eps`` along the real part of each oscillatory
-  eigenvector of the linearisation, ``eps`` = 2e-3 and 1e-3.
+  eigenvector of the linearisation, ``eps`` = 2e-3 and 1e-3. Where the requested point is
+  linearly unstable, ``validate`` runs them at a stable point instead, named
+  ``linear at b=../k=../<mode>/<eps>`` (``linear_scenarios``).
 - ``paper/b=../k=..`` (two links): ``b`` in {0.1, 0.2}, ``k`` in {0.2, 0.35, 0.5}, ``theta1 = 0.1``.
+
+Every scenario process is started in its own process group and recorded, so that an interrupt
+(Ctrl-C, SIGTERM: any exception in the waiting thread) stops them all (``stop_runs``): no process
+outlives the harness.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor, as_completed
+import threading
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -138,13 +148,10 @@ def scenarios_for(fmu: SwimmerFMU, b: float, k: list[float], directions: list[np
         Scenario("large", start_values(fmu, b, k, RTOL_CONSERVATION, **large)),
         Scenario("symmetry", {**base, "x_start": x0, "y_start": y0, "beta_start": beta0}),
         Scenario("steps", base, steps=(ODD_STEP,)),
-        Scenario("state", base, stop_time=STATE_RUN, save_at=SAVE_AT),
     ]
-    state = tuple(fmu.state_names)
-    for j, direction in enumerate(directions):
-        for eps in EPSILONS:
-            out.append(Scenario(f"linear/mode{j + 1}/{eps:g}",
-                                start_values(fmu, b, k, **linear_start(fmu, direction, eps)), outputs=state))
+    if not fmu.missing_state_support:  # both flags true: the FMU says its state can be saved and restored
+        out.append(Scenario("state", base, stop_time=STATE_RUN, save_at=SAVE_AT))
+    out += linear_scenarios(fmu, b, k, directions)
     if fmu.n_links == 2:
         for pb in PAPER_B:
             for pk in PAPER_K:
@@ -154,47 +161,159 @@ def scenarios_for(fmu: SwimmerFMU, b: float, k: list[float], directions: list[np
     return out
 
 
+def linear_prefix(b: float, k: list[float], requested: bool = True) -> str:
+    """The name prefix of the linear scenarios: ``linear`` at the requested point, else
+    ``linear at b=../k=..`` (the stable point that ``validate`` chose instead)."""
+    if requested:
+        return "linear"
+    return f"linear at b={b:g}" + (f"/k={','.join(f'{v:g}' for v in k)}" if k else "")
+
+
+def linear_scenarios(fmu: SwimmerFMU, b: float, k: list[float], directions: list[np.ndarray],
+                     prefix: str = "linear") -> list[Scenario]:
+    """``<prefix>/mode<j>/<eps>``: the coast at ``(b, k)`` plus ``eps`` along each mode direction."""
+    state = tuple(fmu.state_names)
+    return [Scenario(f"{prefix}/mode{j + 1}/{eps:g}", start_values(fmu, b, k, **linear_start(fmu, direction, eps)),
+                     outputs=state)
+            for j, direction in enumerate(directions) for eps in EPSILONS]
+
+
 HARD_MARGIN = 10.0  #: seconds past the deadline before a process that does not return is killed
+
+
+class _Runs:
+    """The scenario processes alive now. ``stop`` kills them (each in its own process group) and
+    refuses new ones until ``resume``: an interrupted harness leaves no process behind."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._alive: set[subprocess.Popen] = set()
+        self.stopping = False
+
+    def start(self, *args, **kwargs) -> subprocess.Popen | None:
+        with self._lock:  # no start while stopping: the process would escape the kill
+            if self.stopping:
+                return None
+            process = None
+            try:
+                process = subprocess.Popen(*args, start_new_session=True, **kwargs)
+                self._alive.add(process)
+            except BaseException:  # an interrupt between the start and the record
+                if process is not None:
+                    _kill(process)
+                raise
+            return process
+
+    def done(self, process: subprocess.Popen) -> None:
+        with self._lock:
+            self._alive.discard(process)
+
+    def stop(self) -> None:
+        with self._lock:
+            self.stopping = True
+            alive = list(self._alive)
+        for process in alive:
+            _kill(process)
+
+    def resume(self) -> None:
+        with self._lock:
+            self.stopping = False
+
+
+def _kill(process: subprocess.Popen) -> None:
+    """Kill ``process`` and its process group, and reap it."""
+    try:
+        os.killpg(process.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    try:
+        process.kill()
+    except ProcessLookupError:
+        pass
+    try:
+        process.wait(timeout=10)
+    except subprocess.TimeoutExpired:  # pragma: no cover (SIGKILL is not ignored)
+        pass
+
+
+RUNS = _Runs()
+
+
+def stop_runs() -> None:
+    """Kill every scenario process running now (and refuse new ones until ``resume_runs``)."""
+    RUNS.stop()
+
+
+def resume_runs() -> None:
+    RUNS.resume()
 
 
 def run_one(fmu: SwimmerFMU, scenario: Scenario, timeout: float) -> Outcome:
     """Run ``scenario`` in a fresh interpreter: its stepping stops after ``timeout`` seconds,
-    keeping what it recorded; a process stuck inside one FMI call is killed ``HARD_MARGIN`` later."""
+    keeping what it recorded; a process stuck inside one FMI call is killed ``HARD_MARGIN`` later.
+    An exception while it waits (an interrupt) kills the process before it propagates."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     root = str(Path(__file__).resolve().parent.parent)  # harness importable however it was installed
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
     with tempfile.TemporaryDirectory(prefix="harness_") as tmp:
         spec_file, result_file = Path(tmp, "spec.json"), Path(tmp, "result.json")
-        spec_file.write_text(json.dumps({**scenario.spec(fmu), "deadline": timeout}))
+        spec_file.write_text(json.dumps({**scenario.spec(fmu), "deadline": timeout,
+                                         "extract_to": str(Path(tmp, "fmu"))}))
+        process = RUNS.start([sys.executable, "-m", "harness.runner", str(spec_file), str(result_file)],
+                             cwd=tmp, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        if process is None:
+            return Outcome(scenario, failure=f"scenario {scenario.name!r}: not started (the harness is stopping)")
         try:
-            run = subprocess.run([sys.executable, "-m", "harness.runner", str(spec_file), str(result_file)],
-                                 cwd=tmp, env=env, capture_output=True, text=True, timeout=timeout + HARD_MARGIN)
-        except subprocess.TimeoutExpired as err:
-            stderr = err.stderr.decode(errors="replace") if isinstance(err.stderr, bytes) else (err.stderr or "")
-            return Outcome(scenario, failure=f"scenario {scenario.name!r}: an FMI call did not return within "
-                           f"{timeout + HARD_MARGIN:g} s (the FMU hangs); the process was killed", stderr=stderr)
+            try:
+                _, stderr = process.communicate(timeout=timeout + HARD_MARGIN)
+            except subprocess.TimeoutExpired:
+                _kill(process)
+                _, stderr = process.communicate()
+                return Outcome(scenario, failure=f"scenario {scenario.name!r}: an FMI call did not return within "
+                               f"{timeout + HARD_MARGIN:g} s (the FMU hangs); the process was killed", stderr=stderr)
+            except BaseException:  # an interrupt: the process must not outlive the wait
+                _kill(process)
+                raise
+        finally:
+            RUNS.done(process)
         try:  # written once the scenario is over; a crash after that (at exit) leaves it whole
             result = json.loads(result_file.read_text())
         except (OSError, ValueError):
-            tail = " | ".join(run.stderr.strip().splitlines()[-3:])
+            tail = " | ".join(stderr.strip().splitlines()[-3:])
             return Outcome(scenario, failure=f"the process running scenario {scenario.name!r} died "
-                           f"(exit code {run.returncode}): {tail}", stderr=run.stderr)
+                           f"(exit code {process.returncode}): {tail}", stderr=stderr)
     if "setup_error" in result:
-        return Outcome(scenario, failure=result["setup_error"], stderr=run.stderr)
-    return Outcome(scenario, result, stderr=run.stderr, seconds=result["seconds"], exit_code=run.returncode)
+        return Outcome(scenario, failure=result["setup_error"], stderr=stderr)
+    return Outcome(scenario, result, stderr=stderr, seconds=result["seconds"], exit_code=process.returncode)
+
+
+POLL = 0.2  #: seconds between looks at the running scenarios (an interrupt is handled within this)
 
 
 def run_all(fmu: SwimmerFMU, scenarios: list[Scenario], timeout: float, workers: int = 2,
             progress: bool = True) -> dict[str, Outcome]:
-    """Run every scenario (``workers`` at a time); outcomes by name, in the scenarios' order."""
+    """Run every scenario (``workers`` at a time); outcomes by name, in the scenarios' order.
+
+    An exception while waiting (``KeyboardInterrupt``, or the harness's SIGTERM exception)
+    cancels the scenarios not started, kills those running, waits for their threads, and
+    propagates."""
     from tqdm import tqdm
 
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+    pool = ThreadPoolExecutor(max_workers=max(1, workers))
+    try:
         futures = {pool.submit(run_one, fmu, s, timeout): s.name for s in scenarios}
         with tqdm(total=len(scenarios), desc=fmu.model_name, unit="run", disable=not progress,
                   file=sys.stderr) as bar:
-            done = {}
-            for future in as_completed(futures):
-                done[futures[future]] = future.result()
-                bar.update(1)
+            done, pending = {}, set(futures)
+            while pending:
+                finished, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    done[futures[future]] = future.result()
+                    bar.update(1)
+    except BaseException:
+        stop_runs()
+        pool.shutdown(wait=True, cancel_futures=True)
+        resume_runs()
+        raise
+    pool.shutdown(wait=True)
     return {s.name: done[s.name] for s in scenarios}

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from . import checks
 from .fmu_interface import SwimmerFMU, inspect_fmu
 from .reference import Linearisation, contact_angle, describe, linearise, paper_verdicts
-from .scenarios import EPSILONS, Outcome, run_all, run_one, scenarios_for
+from .scenarios import EPSILONS, Outcome, linear_prefix, linear_scenarios, run_all, run_one, scenarios_for
 
 #: default parameter points, stable for the linear check: ``{links: (b, k per hinge)}``
 DEFAULT_POINTS = {1: (2.0, 0.0), 2: (0.1, 0.35), 3: (0.1, 0.6)}
@@ -21,7 +21,12 @@ class ValidationError(RuntimeError):
 
 @dataclass
 class Report:
-    """Everything a validation found: the checks, the runs, the linearisation and the timings."""
+    """Everything a validation found: the checks, the runs, the linearisation and the timings.
+
+    ``linearisation`` is the one at the requested point; ``linear_at`` is the point whose
+    linearisation (``linear_reference``) the linear checks compared against: the requested one
+    when it is linearly stable, else a stable point chosen by the harness (``DEFAULT_POINTS``),
+    or ``None`` when there was none; ``linear_note`` says so in words ('' when nothing to say)."""
 
     fmu: SwimmerFMU
     b: float
@@ -32,16 +37,31 @@ class Report:
     timings: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     reference: str = ""
+    linear_at: dict | None = None
+    linear_reference: Linearisation | None = None
+    linear_prefix: str = "linear"
+    linear_note: str = ""
 
     @property
     def passed(self) -> bool:
         return all(c.passed is not False for c in self.checks)
 
+    def verdict(self) -> str:
+        """``PASS`` or ``FAIL (n of m checks)``, then what the linear check could not do, in brackets."""
+        failed = sum(c.passed is False for c in self.checks)
+        verdict = "PASS" if self.passed else f"FAIL ({failed} of {len(self.checks)} checks)"
+        return f"{verdict} ({self.linear_note})" if self.linear_note else verdict
+
     def as_dict(self) -> dict:
         return {"fmu": str(self.fmu.path), "model": self.fmu.model_name, "links": self.fmu.n_links,
-                "b": self.b, "k": self.k, "l": self.fmu.l, "passed": self.passed, "reference": self.reference,
+                "b": self.b, "k": self.k, "l": self.fmu.l, "complete": True, "passed": self.passed,
+                "verdict": self.verdict(), "reference": self.reference,
                 "checks": [c.as_dict() for c in self.checks], "timings_s": self.timings, "notes": self.notes,
-                "linear": {"stable": self.linearisation.stable, "frequencies": self.linearisation.frequencies}}
+                "scenarios": list(self.outcomes),
+                "capabilities": {"canGetAndSetFMUstate": self.fmu.can_get_and_set_state,
+                                 "canSerializeFMUstate": self.fmu.can_serialize_state},
+                "linear": {"stable": self.linearisation.stable, "frequencies": self.linearisation.frequencies},
+                "linear_reference_checked_at": self.linear_at, "linear_reference_note": self.linear_note}
 
 
 def parameter_point(fmu: SwimmerFMU, b: float | None, k: list[float] | None) -> tuple[float, list[float]]:
@@ -59,28 +79,78 @@ def parameter_point(fmu: SwimmerFMU, b: float | None, k: list[float] | None) -> 
     return float(b), [float(v) for v in k]
 
 
+def point_text(b: float, k: list[float]) -> str:
+    """``b=0.1, k=[0.05]`` (no ``k`` for one link)."""
+    return f"b={b:g}" + (f", k=[{', '.join(f'{v:g}' for v in k)}]" if k else "")
+
+
+def stable_point(fmu: SwimmerFMU) -> tuple[float, list[float], Linearisation] | None:
+    """The harness's own point for the linear check where the requested one is unstable: the
+    default point of ``DEFAULT_POINTS`` for the link count, if it is linearly stable."""
+    b, k = parameter_point(fmu, None, None)
+    lin = linearise(b, fmu.l, fmu.n_links, k)
+    return (b, k, lin) if lin.stable and lin.directions else None
+
+
+def _refused_guid(fmu: SwimmerFMU, base: Outcome) -> str | None:
+    """The log line of a binary that refused the model description's GUID at fmi2Instantiate."""
+    error = (base.result or {}).get("error") or {}
+    if not error.get("call", "").startswith("fmi2Instantiate"):
+        return None
+    for status, _, message in base.result.get("log", []):
+        text = message.lower()
+        if status in ("error", "fatal") and "guid" in text and (fmu.guid.lower() in text or "match" in text):
+            return message
+    return None
+
+
 def validate(path, b: float | None = None, k: list[float] | None = None, timeout: float = 60.0,
              workers: int = 2, progress: bool = True) -> Report:
     """Validate the FMU at ``path`` (see ``harness.scenarios`` and ``harness.checks``).
+
+    Where the requested point is linearly unstable (no linear check possible there), the linear
+    scenarios and checks run at the harness's own stable point instead (``stable_point``), named
+    in the checks and in ``Report.linear_note``. Where the FMU declares it cannot save or
+    serialise its state, the state scenario is not run and its checks are not applicable.
 
     Raises
     ------
     InterfaceError
         Not an FMU, or not the swimmer interface.
     ValidationError
-        The FMU does not start (its log is in the message), hangs or crashes.
+        The FMU does not start (its log is in the message; a binary that refuses the model
+        description's GUID is said so in one line), hangs or crashes.
     """
     started = time.perf_counter()
     fmu = inspect_fmu(path)
     b, k = parameter_point(fmu, b, k)
     lin = linearise(b, fmu.l, fmu.n_links, k)
-    directions = lin.directions if lin.stable else []
+    here = point_text(b, k)
+    ref_b, ref_k, ref_lin, prefix, at, note = b, k, lin, linear_prefix(b, k), "", ""  # the requested point
+    checked_at = {"b": b, "k": k, "requested": True}
+    if not lin.stable:
+        other = stable_point(fmu)
+        if other is None:
+            ref_lin, prefix, checked_at = None, "", None
+            note = f"linear reference not checked: the coast is linearly unstable at {here}"
+        else:
+            ref_b, ref_k, ref_lin = other
+            prefix, at = linear_prefix(ref_b, ref_k, requested=False), point_text(ref_b, ref_k)
+            checked_at = {"b": ref_b, "k": ref_k, "requested": False}
+            note = (f"linear reference not checked at {here}: the coast is linearly unstable there; "
+                    f"checked at {at} instead")
     verdicts = paper_verdicts(fmu.l) if fmu.n_links == 2 else {}
     timings = {"linearisation": time.perf_counter() - started}
-    scenarios = scenarios_for(fmu, b, k, directions, contact_angle(b, fmu.l))
+    scenarios = scenarios_for(fmu, b, k, lin.directions if lin.stable else [], contact_angle(b, fmu.l))
+    if not lin.stable and ref_lin is not None:
+        scenarios += linear_scenarios(fmu, ref_b, ref_k, ref_lin.directions, prefix)
     base = run_one(fmu, scenarios[0], timeout)  # first and alone: an FMU that cannot run stops here
     if base.failure is not None or (base.result["error"] or {}).get("call", "").startswith(
             ("fmi2Instantiate", "fmi2SetupExperiment", "fmi2EnterInitialization")):
+        refused = _refused_guid(fmu, base) if base.failure is None else None
+        if refused is not None:
+            raise ValidationError(f"{fmu.path}: the binary refuses the model description's GUID "
+                                  f"{fmu.guid}: {refused}")
         log = "\n".join(f"  [{s}] {c}: {m}" for s, c, m in (base.result or {}).get("log", []))
         raise ValidationError(f"{fmu.path}: the FMU could not run: {base.problem()}"
                               + (f"\nits log:\n{log}" if log else "")
@@ -90,18 +160,19 @@ def validate(path, b: float | None = None, k: list[float] | None = None, timeout
     timings["stepping in the FMU (sum over runs)"] = sum(o.seconds for o in outcomes.values())
     found = checks.conservation(base, fmu, "paper perturbation")
     found += checks.conservation(outcomes["large"], fmu, "large perturbation")
-    for mode in range(len(directions)):
-        runs = {eps: outcomes[f"linear/mode{mode + 1}/{eps:g}"] for eps in EPSILONS}
-        found.append(checks.linear(runs, fmu, lin, mode))
     if not lin.stable:
-        found.append(checks.Check("linearised reference", "-", None, "-", None,
-                                  f"skipped: the coast is linearly unstable at b={b:g}, k={k}"))
+        found.append(checks.Check(f"linearised reference at {here}", "-", None, "-", None,
+                                  f"skipped: the coast is linearly unstable at {here}"
+                                  + (f"; checked at {at} instead (below)" if ref_lin is not None else
+                                     "; no stable point to check it at instead")))
+    for mode in range(len(ref_lin.directions) if ref_lin is not None else 0):
+        runs = {eps: outcomes[f"{prefix}/mode{mode + 1}/{eps:g}"] for eps in EPSILONS}
+        found.append(checks.linear(runs, fmu, ref_lin, mode, at))
     found += checks.symmetry(base, outcomes["symmetry"], fmu)
     found.append(checks.steps(base, outcomes["steps"], fmu))
-    found += checks.state(outcomes["state"])
+    found += checks.state(outcomes["state"]) if "state" in outcomes else checks.state_not_applicable(fmu)
     for (pb, pk), stable in verdicts.items():
         found.append(checks.paper(outcomes[f"paper/b={pb:g}/k={pk:g}"], fmu, stable))
     found.append(checks.clean_exits(list(outcomes.values())))
     timings["total"] = time.perf_counter() - started
-    notes = []
-    return Report(fmu, b, k, found, outcomes, lin, timings, notes, describe())
+    return Report(fmu, b, k, found, outcomes, lin, timings, [], describe(), checked_at, ref_lin, prefix, note)

@@ -49,7 +49,7 @@ FAULTS = {
     "simulate --csv in a folder that cannot be created": Fault(
         simulate("--csv", "{file}/run.csv"), 2, (r"--csv .*: .*is a file, not a folder",)),
     "simulate --csv in an unwritable folder": Fault(
-        simulate("--csv", "{ro}/run.csv"), 2, (r"--csv .*cannot write in this folder",), unwritable=True),
+        simulate("--csv", "{ro}/run.csv"), 2, (r"--csv .*cannot write in the folder",), unwritable=True),
     "simulate --csv is a folder": Fault(simulate("--csv", "{tmp}"), 2, (r"--csv .*is a folder; give a file name",)),
     "simulate --csv in a missing folder (created)": Fault(
         simulate("--csv", "{tmp}/new/deeper/run.csv"), 0, (), made=("new/deeper/run.csv",)),
@@ -290,3 +290,20 @@ def test_the_fmu_rebuilds_a_damaged_cache_with_one_warning(fault, fmus, tmp_path
     warnings = [m for status, _, m in result["log"] if status == "warning"]
     assert len(warnings) == 1 and re.search(says, warnings[0]), warnings
     assert result["values"] == clean["values"]  # the same numbers as from the intact cache
+
+
+@pytest.mark.parametrize("setting, says", [
+    ("2", r"stopped by the watchdog: .*over the limit of 2 s: the integrator's step size is"),
+    ("soon", r"SWIMMER_FMU_STEP_SECONDS \(wall-clock limit of one fmi2DoStep\) must be a number of seconds > 0, "
+             r"got 'soon'"),
+])
+def test_an_fmu_step_that_stalls_ends_with_an_error_that_says_why(setting, says, fmus, tmp_path, monkeypatch):
+    """Very stiff springs (k = 1e12) need steps of 1e-7: one communication step would take an hour."""
+    from conftest import run_scenario
+
+    monkeypatch.setenv("SWIMMER_FMU_STEP_SECONDS", setting)
+    spec = {"fmu": fmus[2], "stop_time": 1, "start_values": {"k1": 1e12, "theta1_start": 0.1}}
+    result, stderr = run_scenario(spec, tmp_path)
+    errors = [m for status, _, m in result["log"] if status == "error"]
+    assert result["error"] is not None and len(errors) == 1 and re.search(says, errors[0]), result["log"]
+    assert "Traceback" not in stderr

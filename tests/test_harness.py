@@ -26,7 +26,9 @@ def test_harness_passes_the_three_fmus_and_writes_its_reports(fmus, tmp_path):
                   "--quiet", cwd=tmp_path)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "summary: Swimmer1 PASS, Swimmer2 PASS, Swimmer3 PASS" in run.stdout
-    report = json.loads((tmp_path / "report.json").read_text())
+    document = json.loads((tmp_path / "report.json").read_text())
+    assert document["passed"] is True and document["complete"] is True
+    report = {entry["model"]: entry for entry in document["fmus"]}
     assert set(report) == {"Swimmer1", "Swimmer2", "Swimmer3"}
     for model, entry in report.items():
         assert entry["passed"] is True
@@ -57,7 +59,7 @@ def test_harness_catches_a_planted_fault(tmp_path, fault):
     run = harness(fmu, "--json", tmp_path / "report.json", "--timeout", "5", "--quiet", cwd=_clean(tmp_path),
                   env=ARM_CRASH)
     assert run.returncode == 1, run.stdout + run.stderr
-    report = json.loads((tmp_path / "report.json").read_text())["Swimmer2"]
+    report = json.loads((tmp_path / "report.json").read_text())["fmus"][0]
     failed = [c["check"] for c in report["checks"] if c["passed"] is False]
     assert any(name.startswith(CAUGHT_BY[fault]) for name in failed), failed
     assert "Swimmer2: FAIL" in run.stdout

@@ -215,7 +215,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     method = Method.parse(args.added_mass)
     check_file("--csv", args.csv)
     if args.plot is not None:
-        check_folder("--plot", Path(args.plot).parent)
+        check_folder("--plot", Path(args.plot).parent, args.plot)
     swimmer = Swimmer(args.b, k, args.l, method=str(method), half_width=args.theta_range)
     y0 = swimmer.state(theta, dtheta, *velocity)
     return report(run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, args.csv, args.plot, args.max_seconds,

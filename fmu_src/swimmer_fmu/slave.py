@@ -38,7 +38,7 @@ import swimmer  # noqa: E402
 from swimmer.dynamics import Conserved, Swimmer  # noqa: E402
 from swimmer.geometry import link_poses  # noqa: E402
 from swimmer.inertia_model import tree_digest  # noqa: E402
-from swimmer.simulate import SimulationError, Stepper  # noqa: E402
+from swimmer.simulate import SimulationError, Stepper, Watchdog  # noqa: E402
 
 from . import interface  # noqa: E402
 from .interface import LOG_CATEGORIES, STEP_SIZE, STOP_TIME  # noqa: E402
@@ -48,6 +48,10 @@ _MAX_AHEAD = 64  #: most communication points whose outputs one batch computes
 
 _STATE_FORMAT = 1  #: version of the FMU state's layout (a state of another layout is refused)
 _CONSERVED = [f.name for f in fields(Conserved)]  #: E, T_body, T_fluid, V, px, py, h
+#: default wall-clock limit (s) of one fmi2DoStep (``$SWIMMER_FMU_STEP_SECONDS`` overrides): a step that
+#: uses it, or whose rate after 10 s says it would, ends with fmi2Error naming why it is slow
+#: (``swimmer.simulate.Watchdog``)
+STEP_SECONDS = 600.0
 
 
 class SwimmerFMUError(RuntimeError):
@@ -111,6 +115,7 @@ class SwimmerSlave(Fmi2Slave):
         self._ahead: dict[float, tuple[list, list]] = {}  # time -> (state, outputs) for coming steps
         self._start_time = 0.0
         self.stopped_at: float | None = None  #: when links touched, ending the run (read by the bridge)
+        self._step_seconds = self._read_step_seconds()
         self._initialised = False
         self._swimmer: Swimmer | None = None
         self._stepper: Stepper | None = None
@@ -140,6 +145,20 @@ class SwimmerSlave(Fmi2Slave):
             self._start()
         self._initialised = True
 
+    def _read_step_seconds(self) -> float:
+        """The watchdog's limit per step: ``$SWIMMER_FMU_STEP_SECONDS`` if set, else ``STEP_SECONDS``."""
+        setting = os.environ.get("SWIMMER_FMU_STEP_SECONDS")
+        if setting is None:
+            return STEP_SECONDS
+        try:
+            value = float(setting)
+        except ValueError:
+            value = math.nan
+        if not (value > 0 and math.isfinite(value)):
+            self._fail("swimmer.parameter", f"SWIMMER_FMU_STEP_SECONDS (wall-clock limit of one fmi2DoStep) must be "
+                       f"a number of seconds > 0, got {setting!r}")
+        return value
+
     def do_step(self, current_time: float, step_size: float) -> bool:
         stepper = self._stepper
         if not self._initialised or stepper is None:
@@ -151,6 +170,7 @@ class SwimmerSlave(Fmi2Slave):
             self._fail("swimmer.usage", f"fmi2DoStep from t={current_time!r}, but the FMU is at t={stepper.t!r}; "
                        "go back with fmi2SetFMUstate or fmi2Reset", refused=True)
         _FORWARD.running.append(self)  # (what _core_logs does, inlined: this runs at every step)
+        stepper.watchdog = Watchdog(self._step_seconds, current_time, current_time + step_size)
         try:
             y = stepper.advance(current_time + step_size)
         except SimulationError as err:
@@ -160,12 +180,14 @@ class SwimmerSlave(Fmi2Slave):
                          f"and the outputs are at t={stepper.t:.10g})", Fmi2Status.warning, "swimmer.contact")
                 self.stopped_at = stepper.t
                 return False
-            self._fail(f"swimmer.{err.kind}", f"{err} (the outputs hold the state at t={stepper.t:.10g})")
+            category = "swimmer.integrator" if err.kind == "stalled" else f"swimmer.{err.kind}"
+            self._fail(category, f"{err} (the outputs hold the state at t={stepper.t:.10g})")
         except Exception as err:  # anything else is a bug: still an error status, with its reason
             self._fail("swimmer.integrator", f"unexpected {type(err).__name__} in the step from "
                        f"t={current_time!r}: {err}")
         finally:
             _FORWARD.running.pop()
+            stepper.watchdog = None
         ahead = self._ahead.get(current_time + step_size)
         if ahead is not None and ahead[0] == y.tolist():
             self._values = ahead[1]
