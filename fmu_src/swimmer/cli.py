@@ -162,8 +162,10 @@ def run_case(swimmer: Swimmer, y0: np.ndarray, t_end: float, dt_out: float, rtol
     """
     start = time.perf_counter()
     with CsvWriter(csv_path, swimmer.n) as writer, progress_bar(t_end, progress) as bar:
-        def advance(t: float) -> None:
-            bar.update(t - bar.n)
+        def advance(t: float) -> None:  # (stage times: within a step, and a rejected step goes back)
+            if t > bar.n:
+                bar.n = min(t, t_end)  # (set, not summed: increments would round past the total)
+                bar.update(0)
 
         try:
             traj, message = simulate(swimmer, y0, t_end, dt_out, rtol, writer, max_seconds, advance), None

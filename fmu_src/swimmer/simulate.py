@@ -209,13 +209,15 @@ class Stepper:
     t0 : float
         Initial time.
 
-    ``watchdog`` (a ``Watchdog``, default ``None``) may be set at any time: it is consulted at every
-    right-hand side evaluation and stops a run that would take too long.
+    ``watchdog`` (a ``Watchdog``) and ``progress`` (a callable of the time) may be set at any time
+    (default ``None``): both are called at every right-hand side evaluation, so that a run that
+    would take too long stops, and a progress bar moves even within one long step.
     """
 
     def __init__(self, swimmer: Swimmer, y0, rtol: float = DEFAULT_RTOL, t0: float = 0.0):
         self.swimmer = swimmer
         self.watchdog: Watchdog | None = None
+        self.progress: Callable[[float], None] | None = None
         self.rtol = check_rtol(rtol)
         y0 = check_vector("initial state", y0, 2 * swimmer.n + 6)
         value, pair = swimmer.clearance(y0)
@@ -236,6 +238,8 @@ class Stepper:
     def _rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         if self.watchdog is not None:
             self.watchdog.check(t)
+        if self.progress is not None:
+            self.progress(t)
         return self.swimmer.rhs(t, y)
 
     def _stall_cause(self) -> str:
@@ -400,7 +404,7 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
     ``sink`` receives the samples in consecutive chunks of ``CHUNK`` (the last one shorter) as they
     are computed, and on any exit, an interrupt included, what is left; the trajectory returned is
     those chunks joined. ``max_seconds``: a ``Watchdog`` limit (default none). ``progress`` is
-    called with the time of each sample.
+    called with the time reached, at every right-hand side evaluation (``Stepper.progress``).
 
     Raises
     ------
@@ -419,6 +423,7 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
         raise
     if max_seconds is not None:
         stepper.watchdog = Watchdog(max_seconds, 0.0, times[-1])
+    stepper.progress = progress
     chunks: list[Trajectory] = []
     pending_t: list[float] = []
     pending_y: list[np.ndarray] = []
@@ -446,8 +451,6 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
             pending_y.append(state.copy())
             if len(pending_t) == CHUNK:
                 hand_on()
-            if progress is not None:
-                progress(float(t))
     finally:  # an interrupt (KeyboardInterrupt, SystemExit) keeps what was computed
         hand_on()
     return Trajectory.concatenate(chunks)
