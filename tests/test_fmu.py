@@ -257,7 +257,7 @@ def test_reset_and_reinstantiation_many_times_in_one_process(fmus, tmp_path, how
     ("b", math.nan, "b must be a finite real number"),
     ("k1", -0.1, "k1 (spring stiffness) must be >= 0"),
     ("l", 1.0, "l (centre-to-hinge distance, in units of a) must be > 1"),
-    ("rtol", 1.0, "rtol must be in [1e-14, 0.01]"),
+    ("rtol", 1.0, "rtol must be in [2.22e-14, 0.01]"),
     ("theta1_start", math.nan, "theta1_start must be a finite real number"),
     ("theta1_start", 3.0, "initial shape has links 0 and 1 touching"),
     ("added_mass", "fem", "added-mass method 'fem' not understood"),
