@@ -343,8 +343,9 @@ class Stepper:
             return self.y
         while solver.t < t_end:
             t_old, y_old = solver.t, solver.y.copy()
-            try:
+            try:  # (the interpolant's extra stages evaluate the right-hand side too)
                 message = solver.step()
+                dense = solver.dense_output() if solver.status != "failed" else None
             except Stalled as err:
                 self.t, self.y = t_old, self._absolute(y_old)
                 raise SimulationError(f"stopped by the watchdog: {err}: {self._stall_cause()}", t_old,
@@ -357,7 +358,6 @@ class Stepper:
             if solver.status == "failed":
                 self.t, self.y = t_old, self._absolute(y_old)
                 raise SimulationError(f"integrator failed at t={t_old:.10g}: {message}", t_old)
-            dense = solver.dense_output()
             self._check_events(t_old, y_old, solver.t, solver.y, dense)
             self._dense = dense
         self.t, self.y = t_end, self._absolute(self._dense(t_end))
