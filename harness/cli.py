@@ -23,24 +23,13 @@ import sys
 import threading
 from pathlib import Path
 
+from swimmer import interrupts
 from swimmer.outputs import check_file, check_folder
 
 from .fmu_interface import InterfaceError
 
 EXIT_PASS, EXIT_FAIL, EXIT_UNUSABLE = 0, 1, 2
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  #: 128 + the signal's number, as a shell reports it
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived (raised in the main thread by the harness's handler)."""
-
-    def __init__(self, signal_name: str):
-        super().__init__(signal_name)
-        self.signal_name = signal_name
-
-
-def _on_signal(signum, frame):
-    raise Interrupted(signal.Signals(signum).name)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -101,14 +90,8 @@ def main(argv: list[str] | None = None) -> int:
             check_folder("--html", args.html)
     except ValueError as err:
         return _error(str(err))
-    handled = (signal.SIGINT, signal.SIGTERM)
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = {s: signal.signal(s, _on_signal) for s in handled} if main_thread else {}
-    try:
+    with interrupts.handled():
         return _run(args)
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
 
 
 def _run(args) -> int:
@@ -154,7 +137,7 @@ def _run(args) -> int:
             if threading.current_thread() is threading.main_thread():
                 signal.signal(s, signal.SIG_IGN)
         stop_runs()  # whatever is still running (normally killed already on the way out)
-        name = getattr(stop, "signal_name", "SIGINT")
+        name = stop.name if isinstance(stop, interrupts.Interrupted) else "SIGINT"
         for j in range(current if current is not None else len(args.fmus), len(args.fmus)):
             why = f"incomplete: interrupted by {name}" if j == current else f"not started: interrupted by {name}"
             entries[j] = reports.unfinished_entry(Path(args.fmus[j]).resolve(), names[j], why)

@@ -230,11 +230,14 @@ def _rows(path: Path) -> int:
     return max(0, len(path.read_text().splitlines()) - 1) if path.is_file() else 0
 
 
+@pytest.mark.parametrize("delay", [0.0, 0.07, 0.19])  # (to land at different points of writing a chunk)
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_an_interrupted_run_keeps_its_csv(signum, tmp_path):
+def test_an_interrupted_run_keeps_its_csv(signum, delay, tmp_path):
+    """The CSV holds exactly the samples the line says: a chunk is written whole or not at all
+    (``interrupts.held``; before it, 1 interrupt in 8 cut a chunk, counted as not written)."""
     out = tmp_path / "long.csv"
     argv = ["simulate", *TWO, "--theta", "0.1", "--t-end", "100000", "--no-progress", "--csv", str(out)]
-    run = _interrupt(argv, signum, lambda: _rows(out) >= 1000, tmp_path)
+    run = _interrupt(argv, signum, lambda: _rows(out) >= 1000 and time.sleep(delay) is None, tmp_path)
     assert run.returncode == 128 + signum, run.stderr
     assert "Traceback" not in run.stderr
     (line,) = [line for line in run.stderr.splitlines() if line.strip()]
@@ -307,3 +310,17 @@ def test_an_fmu_step_that_stalls_ends_with_an_error_that_says_why(setting, says,
     errors = [m for status, _, m in result["log"] if status == "error"]
     assert result["error"] is not None and len(errors) == 1 and re.search(says, errors[0]), result["log"]
     assert "Traceback" not in stderr
+
+
+def test_an_interrupt_waits_for_a_held_section_to_end():
+    """``interrupts.held``: the signal arrives inside, the exception is raised when the section ends."""
+    from swimmer import interrupts
+
+    done = []
+    with pytest.raises(interrupts.Interrupted) as caught, interrupts.handled():
+        with interrupts.held():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)  # (Python runs handlers between bytecodes: by now it has)
+            done.append("rest of the section")
+    assert done == ["rest of the section"] and caught.value.signum == signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handled() restored the handler

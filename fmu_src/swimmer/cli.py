@@ -24,14 +24,13 @@ import logging
 import os
 import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import linear, maps, plots
+from . import interrupts, linear, maps, plots
 from .added_mass import Method
 from .dynamics import Swimmer
 from .geometry import body_length
@@ -129,19 +128,6 @@ def summarise(swimmer: Swimmer, traj: Trajectory, seconds: float, message: str |
         seconds=seconds,
         message=message,
     )
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived; ``signum`` says which. The commands write what they have and
-    add a note (``add_note``) on what they kept."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-def _raise_interrupted(signum, frame):
-    raise Interrupted(signum)
 
 
 def progress_bar(t_end: float, enabled: bool):
@@ -554,21 +540,18 @@ def main(argv: list[str] | None = None) -> int:
     core = logging.getLogger("swimmer")
     handler = _Warnings(logging.WARNING)
     core.addHandler(handler)
-    main_thread = threading.current_thread() is threading.main_thread()  # (signal handlers live there)
-    previous = signal.signal(signal.SIGTERM, _raise_interrupted) if main_thread else None
     try:
-        return args.func(args)
+        with interrupts.handled():
+            return args.func(args)
     except ValueError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as stop:
-        signum = stop.signum if isinstance(stop, Interrupted) else signal.SIGINT
+        signum = stop.signum if isinstance(stop, interrupts.Interrupted) else signal.SIGINT
         kept = "; ".join(getattr(stop, "__notes__", [])) or "nothing (no output had been written yet)"
         print(f"\n{PROG}: interrupted by {signal.Signals(signum).name}; kept: {kept}", file=sys.stderr)
         return EXIT_SIGNAL[signum]
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
         core.removeHandler(handler)
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
+from . import interrupts
 from .dynamics import Conserved, Swimmer
 from .geometry import ContactError
 from .params import check_positive, check_rtol, check_vector
@@ -431,11 +432,13 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
     def hand_on() -> None:
         if pending_t:
             y = np.array(pending_y)
-            chunks.append(Trajectory(np.array(pending_t), y, swimmer.conserved(y), swimmer.n, stepper.nfev))
-            pending_t.clear()
-            pending_y.clear()
-            if sink is not None:
-                sink(chunks[-1])
+            chunk = Trajectory(np.array(pending_t), y, swimmer.conserved(y), swimmer.n, stepper.nfev)
+            with interrupts.held():  # handed on whole, or not at all (then the ``finally`` below does it)
+                chunks.append(chunk)
+                pending_t.clear()
+                pending_y.clear()
+                if sink is not None:
+                    sink(chunk)
 
     try:
         for t in times:
