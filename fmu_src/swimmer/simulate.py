@@ -426,17 +426,15 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
         stepper.watchdog = Watchdog(max_seconds, 0.0, times[-1])
     stepper.progress = progress
     chunks: list[Trajectory] = []
-    pending_t: list[float] = []
-    pending_y: list[np.ndarray] = []
+    pending: list[tuple[float, np.ndarray]] = []  # (time, state): one append each, so never half a sample
 
     def hand_on() -> None:
-        if pending_t:
-            y = np.array(pending_y)
-            chunk = Trajectory(np.array(pending_t), y, swimmer.conserved(y), swimmer.n, stepper.nfev)
+        if pending:
+            t, y = np.array([p[0] for p in pending]), np.array([p[1] for p in pending])
+            chunk = Trajectory(t, y, swimmer.conserved(y), swimmer.n, stepper.nfev)
             with interrupts.held():  # handed on whole, or not at all (then the ``finally`` below does it)
                 chunks.append(chunk)
-                pending_t.clear()
-                pending_y.clear()
+                pending.clear()
                 if sink is not None:
                     sink(chunk)
 
@@ -445,14 +443,12 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: flo
             try:
                 state = stepper.advance(t)
             except SimulationError as err:
-                pending_t.append(err.time)
-                pending_y.append(stepper.y.copy())
+                pending.append((err.time, stepper.y.copy()))
                 hand_on()
                 err.trajectory = Trajectory.concatenate(chunks)
                 raise
-            pending_t.append(float(t))
-            pending_y.append(state.copy())
-            if len(pending_t) == CHUNK:
+            pending.append((float(t), state.copy()))
+            if len(pending) == CHUNK:
                 hand_on()
     finally:  # an interrupt (KeyboardInterrupt, SystemExit) keeps what was computed
         hand_on()
