@@ -87,7 +87,7 @@ FAULTS = {
          "0.05", "--t-end", "80", "--max-seconds", "2", "--no-progress", "--csv", "{tmp}/box.csv"], 3,
         (r"watchdog: .*left the added-mass surrogate's box \|theta\| <= 0\.05 rad",), made=("box.csv",)),
     "bie:64 approaching contact stalls": Fault(
-        ["simulate", "--links", "2", "--b", "0.1", "--k", "0", "--theta", "2.6", "--dtheta", "5", "--added-mass",
+        ["simulate", "--links", "2", "--b", "0.1", "--k", "0", "--theta", "2.6", "--dtheta", "0.5", "--added-mass",
          "bie:64", "--t-end", "80", "--max-seconds", "2", "--no-progress", "--csv", "{tmp}/c.csv"], 3,
         (r"watchdog: .*every right-hand side needs 5 direct fluid solves \(bie:64",), made=("c.csv",)),
     "six links (direct solves) stall": Fault(
