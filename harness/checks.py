@@ -213,10 +213,10 @@ def paper(outcome: Outcome, fmu: SwimmerFMU, linear_stable: bool) -> Check:
     threshold = f"<= {DRIFT:g}"
     if not outcome.ok:
         return _incomplete(name, outcome, threshold)
-    drift = drifts(outcome, fmu)["E"]
+    energy = drifts(outcome, fmu)["E"]
     is_bounded, growth = bounded(outcome)
     peak = float(np.max(np.abs(outcome["theta1"])))
     note = (f"nonlinear: {'bounded' if is_bounded else 'growing'} (max |theta1| {peak:.3g} rad; second half / "
             f"first half {growth:.3g}); linear: {'stable' if linear_stable else 'unstable'}; "
             f"{'agree' if is_bounded == linear_stable else 'DISAGREE'}")
-    return Check(name, outcome.scenario.name, drift, threshold, drift <= DRIFT, note)
+    return Check(name, outcome.scenario.name, energy, threshold, energy <= DRIFT, note)

@@ -1,7 +1,10 @@
-"""The ``swimmer`` console command: single runs and the paper's nonlinear experiments.
+"""The ``swimmer`` console command: single runs, the paper's nonlinear experiments, linear stability
+and stability maps.
 
     swimmer simulate --links 2 --b 0.1 --k 0.35 --theta 0.1 --t-end 80 --csv run.csv --plot run
     swimmer paper-runs --out results/
+    swimmer stability --links 2 --b 0.1 --k 0.35 [--json] [--plot mode.png]
+    swimmer map --links 2 --b 0.01:1:0.01 --k 0:2:0.001 --out map.nc
 
 Each run streams its samples to CSV as it goes (``CsvWriter``), optionally writes three PNGs
 (``swimmer.plots``), and prints one summary line. Every output path is checked before the work
@@ -310,7 +313,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
         check_file("--plot", args.plot)
     data = linear.coast_data(args.b, args.l, n_links, str(method))
     result = linear.analyse(linear.jacobian(data, k), data.accuracy)
-    report = {
+    summary = {
         "links": n_links, "b": data.b, "l": data.l, "k": k.tolist(), "added_mass": str(method),
         "eigenvalues": [[float(z.real), float(z.imag)] for z in result.eigenvalues],
         "stable": result.stable, "tolerance": result.tolerance, "max_real_part": result.max_real,
@@ -324,7 +327,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
         plots.plot_mode(data.b, data.l, result.mode, result.frequency, args.plot,
                         title=f"b={data.b:g} k={','.join(f'{v:g}' for v in k)}")
     if args.json:
-        print(json.dumps(report))
+        print(json.dumps(summary))
         return EXIT_OK
     print(f"coast motion of {n_links} link(s), b={data.b:g} l={data.l:g} k={k.tolist()} ({method}):")
     for z in sorted(result.eigenvalues, key=lambda z: (z.real, z.imag)):
@@ -333,7 +336,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
     print(f"{verdict}: max Re lambda = {result.max_real:.3e}, tolerance {result.tolerance:.1e}")
     if np.isfinite(result.frequency):
         parts = ", ".join(f"{name}={z.real:+.4f}{z.imag:+.4f}i"
-                          for name, z in zip(report["dominant_mode"]["order"], result.mode, strict=True))
+                          for name, z in zip(summary["dominant_mode"]["order"], result.mode, strict=True))
         print(f"dominant mode: frequency {result.frequency:.10g}; {parts}")
     return EXIT_OK
 

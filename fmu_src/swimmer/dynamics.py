@@ -56,7 +56,7 @@ class Swimmer:
     half_width : float or None
         Half-width (rad) of the surrogate's box of shapes; ``None`` for the default.
     surrogate : bool or None
-        Force the Chebyshev surrogate on or off; ``None`` chooses (see ``added_mass_model``).
+        Force the Chebyshev surrogate on or off; ``None`` chooses (see ``inertia_model.inertia_model``).
     """
 
     b: float

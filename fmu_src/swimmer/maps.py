@@ -379,7 +379,6 @@ def stable_regions(ds) -> list[Region]:
                                   structure=np.ones((3,) * stable.ndim))
     labels = np.where(stable, joined, 0)
     dims = list(ds["stable"].dims)
-    dims = list(ds["stable"].dims)
     coords = [ds[d].values for d in dims]
     n = int(ds.attrs["links"]) - 1
     table = fluid_table(coords[0], float(ds.attrs["l"]), n + 1, ds.attrs["added_mass"], float(ds.attrs["tol"]))

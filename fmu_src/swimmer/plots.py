@@ -1,9 +1,10 @@
 """Figures of a simulated run: path of link 0, angles, and the energy exchange (PNG files).
 
-Every function takes a ``swimmer.simulate.Trajectory`` and a path, writes one PNG and returns
-the path. Figures are built with matplotlib's object-oriented API on an Agg canvas: nothing is
-registered with ``pyplot``, no interactive backend is touched, and each figure is closed (its
-canvas and artists dropped) as soon as it is saved. matplotlib is imported only here.
+The ``plot_*`` functions of a run take a ``swimmer.simulate.Trajectory`` and a path (``plot_mode``
+takes a linear mode instead), write one PNG and return the path. Figures are built with
+matplotlib's object-oriented API on an Agg canvas: nothing is registered with ``pyplot``, no
+interactive backend is touched, and each figure is closed (its canvas and artists dropped) as
+soon as it is saved. (The maps' figures are drawn in ``maps.py``, the harness's in its report.)
 
 All quantities are nondimensional: lengths in ``a``, times in ``a / U``, energies in
 ``rho pi a^2 U^2``; angles in radians.

@@ -330,7 +330,9 @@ class Stepper:
         Raises
         ------
         SimulationError
-            On contact between links, on leaving the surrogate's range, or if the integrator fails.
+            On contact between links, if the mass matrix or the integrator fails, or when the
+            ``watchdog`` stops the run. (A shape outside the surrogate's box goes on with direct
+            solves: ``inertia_model.HybridInertia``.)
         """
         t_end = float(t_end)
         if t_end < self.t:

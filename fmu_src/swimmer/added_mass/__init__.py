@@ -100,7 +100,8 @@ def choose_nodes(b: float, l: float, theta, tol: float = DEFAULT_TOL) -> tuple[i
     nodes : int
         Nodes per link.
     estimate : float
-        The last scaled difference (an upper estimate of the error at ``nodes // 1.5``).
+        The last scaled difference: an estimate of the error of the count before ``nodes`` on
+        ``NODE_LADDER`` (the rungs grow by 4/3 or 3/2), so far above that of ``nodes`` itself.
 
     Raises
     ------
