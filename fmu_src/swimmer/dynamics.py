@@ -15,7 +15,7 @@ from scipy.linalg.lapack import dposv as _solve_spd
 
 from .added_mass import DEFAULT_TOL
 from .geometry import ContactMonitor
-from .inertia_model import inertia_model
+from .inertia_model import InertiaModel, inertia_model
 from .mass_matrix import GeneralisedMass
 from .params import check_chain, check_stiffness, check_vector, warn_unvalidated_b
 
@@ -66,7 +66,7 @@ class Swimmer:
     tol: float = DEFAULT_TOL
     half_width: float | None = None
     surrogate: bool | None = None
-    model: object = field(init=False, repr=False)
+    model: InertiaModel = field(init=False, repr=False)
     contact: ContactMonitor = field(init=False, repr=False)
     _zeta_index: np.ndarray = field(init=False, repr=False)
 

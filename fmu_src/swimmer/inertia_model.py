@@ -22,7 +22,8 @@ thousands of times, so by default it is interpolated once per ``(b, l, N)``:
   the two differ by at most about ``tol`` (scaled), and so does the energy.
 - ``RigidInertia``: one link, constant.
 
-All expose ``evaluate(theta) -> GeneralisedMass`` and ``evaluate_many(thetas)``.
+All follow the ``InertiaModel`` protocol: ``n``, ``evaluate(theta) -> GeneralisedMass`` and
+``evaluate_many(thetas)``.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import math
 import os
 from functools import lru_cache
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from numpy.polynomial import chebyshev
@@ -65,6 +67,18 @@ def tree_digest(folder: Path) -> str:
 #: this package's sources: part of every cache key, so that cached results never outlive the
 #: code that computed them (another version, a modified copy)
 SOURCE_DIGEST = tree_digest(Path(__file__).resolve().parent)[:16]
+
+
+class InertiaModel(Protocol):
+    """What the dynamics needs of a mass-matrix model (the four models of this module follow it)."""
+
+    n: int  #: hinges
+
+    def evaluate(self, theta: np.ndarray) -> GeneralisedMass:
+        """``M(Theta)`` parts and ``dM/dTheta`` at the shape ``theta`` (rad, shape ``(n,)``)."""
+
+    def evaluate_many(self, thetas: np.ndarray) -> GeneralisedMass:
+        """``evaluate`` for each row of ``thetas`` (samples, n); each field gains a leading axis."""
 
 
 class OutsideDomainError(ValueError):
