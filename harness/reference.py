@@ -51,7 +51,7 @@ def linearise(b: float, l: float, n_links: int, k: list[float]) -> Linearisation
 def describe() -> str:
     """Which core computes the reference: its folder and source digest (shown in every report)."""
     import swimmer
-    from swimmer.inertia_model import SOURCE_DIGEST
+    from swimmer.cache import SOURCE_DIGEST
 
     return f"swimmer {swimmer.__version__} from {Path(swimmer.__file__).parent} (sources {SOURCE_DIGEST})"
 

@@ -7,6 +7,9 @@ and renamed into place, so a reader never sees half a file and concurrent writer
 no harm. A file that cannot be read, was built for another key, fails its checksum or holds
 arrays of another layout is discarded (one warning, the file removed) and its result rebuilt;
 a folder that cannot be written is skipped (one warning per process and folder). Neither raises.
+
+Where the files live (``cache_dir``) and the digest of the package's sources that every key
+carries (``SOURCE_DIGEST``) are defined here too; ``entry`` puts a key and its file together.
 """
 
 from __future__ import annotations
@@ -30,9 +33,36 @@ Layout = dict[str, tuple[type, tuple[int | None, ...]]]
 _UNWRITABLE: set[Path] = set()  #: folders already reported as not writable in this process
 
 
+def tree_digest(folder: Path) -> str:
+    """SHA-256 (hex) of the Python sources under ``folder``, their names and contents."""
+    digest = hashlib.sha256()
+    for path in sorted(folder.rglob("*.py")):
+        digest.update(path.relative_to(folder).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+#: this package's sources: part of every cache key, so that cached results never outlive the
+#: code that computed them (another version, a modified copy)
+SOURCE_DIGEST = tree_digest(Path(__file__).resolve().parent)[:16]
+
+
+def cache_dir() -> Path | None:
+    """Where cached results are kept: ``$SWIMMER_CACHE`` (``off`` disables), else ``~/.cache/swimmer-fmu``."""
+    setting = os.environ.get("SWIMMER_CACHE", "")
+    if setting.lower() == "off":
+        return None
+    return Path(setting) if setting else Path.home() / ".cache" / "swimmer-fmu"
+
+
 def file_for(folder: Path, prefix: str, key: str) -> Path:
     """The cache file for ``key`` in ``folder``: ``{prefix}_{first 20 hex digits of sha256(key)}.npz``."""
     return folder / f"{prefix}_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+
+
+def entry(prefix: str, key: str) -> tuple[Path, str] | None:
+    """``(file, key)`` for ``key`` in ``cache_dir()`` (see ``file_for``), or ``None`` when the cache is off."""
+    folder = cache_dir()
+    return None if folder is None else (file_for(folder, prefix, key), key)
 
 
 def checksum(key: str, arrays: dict[str, np.ndarray]) -> str:

@@ -33,13 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import interrupts, linear, maps, plots
+from . import cache, interrupts, linear, maps, plots
 from .added_mass import Method
 from .dynamics import Swimmer
 from .geometry import body_length
-from .inertia_model import cache_dir
 from .outputs import check_file, check_folder
 from .params import (
+    LINEAR_LIMIT,
     MAX_LINKS,
     MAX_LINKS_LINEAR,
     RTOL_RANGE,
@@ -56,8 +56,6 @@ PROG = "swimmer"
 EXIT_OK, EXIT_USAGE, EXIT_STOPPED = 0, 2, 3
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}  #: 128 + the signal's number, as shells report it
 MAX_SECONDS = 600.0  #: default wall-clock limit of one run (the watchdog's ``--max-seconds``)
-LINEAR_LIMIT = (" for the linearisation (its contact-free box is found from 9^(N-1) sampled shapes: "
-                "23 s for 5 links, minutes beyond)")
 
 # The paper's nonlinear experiments (MODEL.md section 6): two links, eta0 = (u, v, Omega, theta1, dtheta1).
 PAPER_B = (0.1, 0.2)
@@ -388,7 +386,7 @@ def cmd_map(args: argparse.Namespace) -> int:
         ds = maps.stability_map(b, ks, args.l, method, progress=not args.no_progress,
                                 cross_section=args.cross_section, workers=args.workers)
     except KeyboardInterrupt as stop:
-        folder = cache_dir()
+        folder = cache.cache_dir()
         stop.add_note(f"the finished fluid solves, in the cache {folder}: a rerun computes only the rest"
                       if folder is not None else "nothing (the cache is off: SWIMMER_CACHE=off)")
         raise

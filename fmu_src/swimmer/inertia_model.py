@@ -11,7 +11,7 @@ thousands of times, so by default it is interpolated once per ``(b, l, N)``:
   the observed geometric convergence rate) until the largest scaled error there, ``max |dM_ij| /
   sqrt(M_ii M_jj)``, is at most ``tol``. The derivatives used by the dynamics are the
   interpolant's own, so the integrated system is exactly Lagrangian and conserves its energy to
-  integrator precision. Built surrogates are kept on disk (see ``cache_dir``), each file checked
+  integrator precision. Built surrogates are kept on disk (see ``cache.cache_dir``), each file checked
   against its key and checksum when read and rebuilt when damaged (``cache``).
 - ``DirectInertia``: a spectral solve per call, fourth-order central differences of ``M_added``
   for its derivatives (scaled error below ``1e-10``; measured ``8e-11`` for bluff links near
@@ -28,10 +28,8 @@ All follow the ``InertiaModel`` protocol: ``n``, ``evaluate(theta) -> Generalise
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import math
-import os
 from functools import lru_cache
 from pathlib import Path
 from typing import Protocol
@@ -56,19 +54,6 @@ CONTACT_MARGIN = 0.8  #: default half-width, as a fraction of the contact-free b
 CACHE_FORMAT = 2  #: bump when the surrogate's construction changes, to invalidate caches
 
 
-def tree_digest(folder: Path) -> str:
-    """SHA-256 (hex) of the Python sources under ``folder``, their names and contents."""
-    digest = hashlib.sha256()
-    for path in sorted(folder.rglob("*.py")):
-        digest.update(path.relative_to(folder).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()
-
-
-#: this package's sources: part of every cache key, so that cached results never outlive the
-#: code that computed them (another version, a modified copy)
-SOURCE_DIGEST = tree_digest(Path(__file__).resolve().parent)[:16]
-
-
 class InertiaModel(Protocol):
     """What the dynamics needs of a mass-matrix model (the four models of this module follow it)."""
 
@@ -83,14 +68,6 @@ class InertiaModel(Protocol):
 
 class OutsideDomainError(ValueError):
     """The shape left the surrogate's box."""
-
-
-def cache_dir() -> Path | None:
-    """Where cached results are kept: ``$SWIMMER_CACHE`` (``off`` disables), else ``~/.cache/swimmer-fmu``."""
-    setting = os.environ.get("SWIMMER_CACHE", "")
-    if setting.lower() == "off":
-        return None
-    return Path(setting) if setting else Path.home() / ".cache" / "swimmer-fmu"
 
 
 def contact_free_half_width(b: float, l: float, n_hinges: int, xtol: float = 1e-6) -> float:
@@ -263,12 +240,9 @@ class ChebyshevInertia:
 
     def _cache_entry(self) -> tuple[Path, str] | None:
         """The cache file and key of this surrogate, or ``None`` when caching is off."""
-        folder = cache_dir()
-        if folder is None:
-            return None
-        key = (f"surrogate format={CACHE_FORMAT} source={SOURCE_DIGEST} b={self.b!r} l={self.l!r} "
+        key = (f"surrogate format={CACHE_FORMAT} source={cache.SOURCE_DIGEST} b={self.b!r} l={self.l!r} "
                f"links={self.n + 1} half_width={self.half_width!r} tol={self.tol!r}")
-        return cache.file_for(folder, f"surrogate_N{self.n + 1}", key), key
+        return cache.entry(f"surrogate_N{self.n + 1}", key)
 
     def _load(self) -> bool:
         """Take the coefficients from the cache; return whether there were usable ones."""

@@ -27,7 +27,6 @@ import numpy as np
 
 from . import cache
 from .added_mass import DEFAULT_TOL
-from .inertia_model import SOURCE_DIGEST, cache_dir
 from .linear import analyse, coast_data, jacobian_parts
 from .params import check_chain
 
@@ -150,13 +149,10 @@ ROW_ARRAYS = ("A0", "Ak", "accuracy", "corners")  #: the members of a row's cach
 
 def _row_entry(job) -> tuple[Path, str] | None:
     """The cache file and key of one ``b``'s row, or ``None`` when caching is off."""
-    folder = cache_dir()
-    if folder is None:
-        return None
     b, l, n_links, method, tol = job
-    key = (f"coast format={CACHE_FORMAT} source={SOURCE_DIGEST} b={b!r} l={l!r} links={n_links} "
+    key = (f"coast format={CACHE_FORMAT} source={cache.SOURCE_DIGEST} b={b!r} l={l!r} links={n_links} "
            f"method={method} tol={tol!r}")
-    return cache.file_for(folder, f"coast_N{n_links}", key), key
+    return cache.entry(f"coast_N{n_links}", key)
 
 
 def _cached_row(job):

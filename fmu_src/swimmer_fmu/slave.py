@@ -35,9 +35,9 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, 
 from pythonfmu.enums import Fmi2Status  # noqa: E402
 
 import swimmer  # noqa: E402
+from swimmer.cache import tree_digest  # noqa: E402
 from swimmer.dynamics import Conserved, Swimmer  # noqa: E402
 from swimmer.geometry import link_poses  # noqa: E402
-from swimmer.inertia_model import tree_digest  # noqa: E402
 from swimmer.simulate import SimulationError, Stepper, Watchdog  # noqa: E402
 
 from . import interface  # noqa: E402
