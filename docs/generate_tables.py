@@ -7,8 +7,9 @@ import numpy as np
 from swimmer.added_mass import Method, added_mass, choose_nodes, scaled_difference
 from swimmer.added_mass.bie import added_mass_bie
 from swimmer.dynamics import Swimmer
+from swimmer.params import B_VALIDATED
 
-B_VALUES = (0.01, 0.1, 0.5, 1.0, 2.0)
+B_VALUES = (B_VALIDATED[0], 0.1, 0.5, 1.0, B_VALIDATED[1])  #: the validated range of b is what these tables cover
 SHAPES = {"two links, theta = 0.3": (0.3,), "three links, theta = (0.3, -0.2)": (0.3, -0.2)}
 NODES = (16, 24, 32, 48, 64, 96, 128, 192)
 PANELS = (16, 32, 64, 128, 256, 512)

@@ -13,9 +13,11 @@ import numpy as np
 LOG = logging.getLogger(__name__)
 
 MAX_LINKS = 12  #: largest chain the package accepts (dense solves grow as (3 N Q)^3)
-#: largest chain the linearisation (``swimmer stability``) takes: its contact-free box is found by
-#: sampling 9^(N-1) shapes, measured 2.6 s for 4 links, 23 s for 5 and over 3 minutes for 6
+#: largest chain the linearisation (``swimmer stability``) takes, and why (measured 2.6 s for 4
+#: links, 23 s for 5, over 3 minutes for 6)
 MAX_LINKS_LINEAR = 5
+LINEAR_LIMIT = (" for the linearisation (its contact-free box is found from 9^(N-1) sampled shapes: "
+                "23 s for 5 links, minutes beyond)")
 #: the aspect ratios the accuracy tables (docs/convergence.md, docs/generate_tables.py) cover
 B_VALIDATED = (0.01, 2.0)
 # The smallest values allowed where a bound is strict (b > 0, l > 1), as doubles: the FMU's model

@@ -28,6 +28,7 @@ from scipy.optimize import brentq
 from . import interrupts
 from .dynamics import Conserved, Swimmer
 from .geometry import ContactError
+from .inertia_model import DirectInertia, HybridInertia
 from .params import check_positive, check_rtol, check_vector
 
 DEFAULT_RTOL = 1e-10
@@ -246,12 +247,11 @@ class Stepper:
     def _stall_cause(self) -> str:
         """Why the run is slow, for the watchdog's message."""
         model, n = self.swimmer.model, self.swimmer.n
-        direct = getattr(model, "direct_calls", 0)
-        if direct:
+        if isinstance(model, HybridInertia) and model.direct_calls:
             return (f"the shape left the added-mass surrogate's box |theta| <= {model.half_width:.4g} rad, and every "
-                    f"right-hand side there needs direct fluid solves ({direct} so far); a wider box (theta range) "
-                    "avoids them")
-        if hasattr(model, "method"):
+                    f"right-hand side there needs direct fluid solves ({model.direct_calls} so far); a wider box "
+                    "(theta range) avoids them")
+        if isinstance(model, DirectInertia):
             return (f"every right-hand side needs {1 + 4 * n} direct fluid solves ({model.method}, {n + 1} links; "
                     "the surrogate serves 2 and 3 links with the automatic 'bie')")
         return (f"the integrator's step size is {self._solver.h_abs:.3g} (a/U): the motion has a time scale that "
