@@ -60,17 +60,23 @@ class SwimmerFMU:
         return " and ".join(f'{name}="false"' for name in off)
 
 
-def interface_names(names) -> list[str]:
-    """The swimmer interface's variable names for an FMU with these variable names (links read
-    off ``theta1 ..``), in the interface's order."""
-    names = set(names)
-    n = 0
+def hinges(names) -> int:
+    """Hinges of an FMU with these variable names: how many of ``theta1, theta2, ..`` it has in a row."""
+    names, n = set(names), 0
     while f"theta{n + 1}" in names:
         n += 1
+    return n
+
+
+def missing_variables(names) -> list[str]:
+    """The swimmer interface's variables (for the link count ``hinges`` reads off ``names``) that
+    are not among ``names``, in the interface's order."""
+    names = set(names)
+    n = hinges(names)
     wanted = list(PARAMETERS) + list(OUTPUTS) + (list(WITH_HINGES) if n else [])
     wanted += [f"{p}{i}" for i in range(1, n + 1) for p in ("k", "theta", "dtheta")]
     wanted += [f"{p}{i}_start" for i in range(1, n + 1) for p in ("theta", "dtheta")]
-    return wanted
+    return [name for name in wanted if name not in names]
 
 
 def diagnose(path: Path) -> str | None:
@@ -103,8 +109,7 @@ def diagnose(path: Path) -> str | None:
                         + (f" (and {len(bad) - 1} more)" if len(bad) > 1 else "")
                         + f" but there are only {len(variables)} ScalarVariables"
                         + f" (in {', '.join(f'<{t}>' for t in sections)})")
-    names = [v.get("name") for v in variables]
-    missing = [name for name in interface_names(names) if name not in names]
+    missing = missing_variables(v.get("name") for v in variables)
     if missing:
         problems.append(f"it lacks variables of the swimmer interface: {', '.join(missing)}")
     return "; ".join(problems) or None
@@ -142,12 +147,10 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
     if md.coSimulation is None:
         raise InterfaceError(f"{path}: not a co-simulation FMU (the harness drives co-simulation FMUs)")
     variables = {v.name: v for v in md.modelVariables}
-    missing = [name for name in interface_names(variables) if name not in variables]
+    missing = missing_variables(variables)
     if missing:
         raise InterfaceError(f"{path}: the FMU lacks variables of the swimmer interface: {', '.join(missing)}")
-    n = 0
-    while f"theta{n + 1}" in variables:
-        n += 1
+    n = hinges(variables)
     start = variables["l"].start if n else None  # (one link: l plays no part)
     cs = md.coSimulation
     return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else 1.1, md.guid or "",

@@ -34,7 +34,6 @@ def table(report: Report) -> str:
         if c.passed is False or c.passed is None:
             lines.append(f"  {'':6}  {'':{width}}  {c.note}")
     times = ", ".join(f"{k} {v:.1f} s" for k, v in report.timings.items())
-    lines += [f"  note: {note}" for note in report.notes]
     lines.append(f"  {report.fmu.model_name}: {report.verdict()}; {times}")
     return "\n".join(lines)
 
@@ -160,7 +159,6 @@ frequencies {", ".join(f"{f:.5g}" for f in report.linearisation.frequencies) or 
 {linear_note}
 <table><tr><th>status</th><th>check</th><th>figure</th><th>threshold</th><th>note</th></tr>
 {rows}</table>
-{"".join(f"<p>Note: {html.escape(n)}</p>" for n in report.notes)}
 <h2>Time</h2><ul>{times}</ul>
 <h2>Figures</h2>
 {images}

@@ -35,7 +35,6 @@ class Report:
     outcomes: dict[str, Outcome]
     linearisation: Linearisation
     timings: dict[str, float] = field(default_factory=dict)
-    notes: list[str] = field(default_factory=list)
     reference: str = ""
     linear_at: dict | None = None
     linear_reference: Linearisation | None = None
@@ -56,7 +55,7 @@ class Report:
         return {"fmu": str(self.fmu.path), "model": self.fmu.model_name, "links": self.fmu.n_links,
                 "b": self.b, "k": self.k, "l": self.fmu.l, "complete": True, "passed": self.passed,
                 "verdict": self.verdict(), "reference": self.reference,
-                "checks": [c.as_dict() for c in self.checks], "timings_s": self.timings, "notes": self.notes,
+                "checks": [c.as_dict() for c in self.checks], "timings_s": self.timings,
                 "scenarios": list(self.outcomes),
                 "capabilities": {"canGetAndSetFMUstate": self.fmu.can_get_and_set_state,
                                  "canSerializeFMUstate": self.fmu.can_serialize_state},
@@ -175,4 +174,4 @@ def validate(path, b: float | None = None, k: list[float] | None = None, timeout
         found.append(checks.paper(outcomes[f"paper/b={pb:g}/k={pk:g}"], fmu, stable))
     found.append(checks.clean_exits(list(outcomes.values())))
     timings["total"] = time.perf_counter() - started
-    return Report(fmu, b, k, found, outcomes, lin, timings, [], describe(), checked_at, ref_lin, prefix, note)
+    return Report(fmu, b, k, found, outcomes, lin, timings, describe(), checked_at, ref_lin, prefix, note)
