@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from test_cache import tamper, truncate  # (the cache files' own faults)
+
 TWO = ["--links", "2", "--b", "0.1", "--k", "0.35"]
 SHORT = ["--t-end", "0.5", "--no-progress"]
 
@@ -146,20 +148,7 @@ def _csv(path: Path) -> np.ndarray:
     return np.loadtxt(path, delimiter=",", skiprows=1)
 
 
-def _truncate(path: Path) -> None:
-    path.write_bytes(path.read_bytes()[:100])
-
-
-def _tamper(path: Path) -> None:
-    with np.load(path) as data:
-        members = {name: data[name] for name in data.files}
-    name = next(n for n in members if members[n].dtype.kind == "f" and members[n].size > 1)
-    members[name] = members[name] * 1.01
-    with open(path, "wb") as f:
-        np.savez(f, **members)
-
-
-CACHE_FAULTS = {"truncated": (_truncate, r"discarding cache file .*"), "tampered (x 1.01)": (_tamper, r"checksum")}
+CACHE_FAULTS = {"truncated": (truncate, r"discarding cache file .*"), "tampered (x 1.01)": (tamper, r"checksum")}
 RUNS = {
     "surrogate": (["simulate", *TWO, "--theta", "0.1", "--t-end", "10", "--no-progress", "--csv", "{out}"],
                   "surrogate_*.npz"),
@@ -181,7 +170,7 @@ def test_a_damaged_cache_is_rebuilt_with_one_warning_and_the_same_result(which, 
     files = sorted(cache.glob(pattern))
     assert files
     for path in files:
-        damage(path)
+        damage(path, None)
     again = tmp_path / f"again{suffix}"
     run = subprocess.run(command([a.format(out=again) for a in argv]), env=environment(cache), cwd=tmp_path,
                          capture_output=True, text=True, timeout=300)
@@ -287,7 +276,7 @@ def test_the_fmu_rebuilds_a_damaged_cache_with_one_warning(fault, fmus, tmp_path
     else:
         damage, says = CACHE_FAULTS[fault]
         for path in cache.glob("surrogate_*.npz"):
-            damage(path)
+            damage(path, None)
     result, stderr = run_scenario(spec, tmp_path)
     assert result["error"] is None and "Traceback" not in stderr
     warnings = [m for status, _, m in result["log"] if status == "warning"]
