@@ -16,8 +16,11 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
+from swimmer.defaults import L
+from swimmer.state import StateLayout
+
 PARAMETERS = ("b", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start")
-OUTPUTS = ("x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "px", "py", "h")
+OUTPUTS = StateLayout(0).interface_names + StateLayout(0).conserved_names  #: those of one link
 WITH_HINGES = ("l", "V")  #: what a chain has and one rigid link does not
 MODEL_DESCRIPTION = "modelDescription.xml"
 
@@ -28,8 +31,8 @@ class InterfaceError(ValueError):
 
 @dataclass(frozen=True)
 class SwimmerFMU:
-    """An FMU file and what its model description says: links, the start value of ``l`` (1.1
-    for one link, which has no hinge), its GUID, and the co-simulation capability flags that
+    """An FMU file and what its model description says: links, the start value of ``l``
+    (``swimmer.defaults.L`` for one link, which has no hinge), its GUID, and the co-simulation capability flags that
     the harness relies on (``canGetAndSetFMUstate``, ``canSerializeFMUstate``)."""
 
     path: Path
@@ -46,11 +49,14 @@ class SwimmerFMU:
         return self.n_links - 1
 
     @property
+    def layout(self) -> StateLayout:
+        """The state's layout (the core's order: the reduced state ``eta``, then the pose)."""
+        return StateLayout(self.n)
+
+    @property
     def state_names(self) -> list[str]:
-        """The reduced state ``eta`` in the core's order, then the pose."""
-        n = self.n
-        return (["u", "v", "Omega"] + [f"theta{i}" for i in range(1, n + 1)]
-                + [f"dtheta{i}" for i in range(1, n + 1)] + ["x", "y", "beta"])
+        """The state's entries in the core's order: the reduced state ``eta``, then the pose."""
+        return list(self.layout.names)
 
     @property
     def missing_state_support(self) -> str:
@@ -153,5 +159,5 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
     n = hinges(variables)
     start = variables["l"].start if n else None  # (one link: l plays no part)
     cs = md.coSimulation
-    return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else 1.1, md.guid or "",
+    return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else L, md.guid or "",
                       bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate))

@@ -9,10 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from swimmer.defaults import PAPER_B, PAPER_K
 from swimmer.geometry import contact_angle as _contact_angle
 from swimmer.linear import analyse, coast_data, jacobian, linear_reference
-
-from .scenarios import PAPER_B, PAPER_K
 
 
 @dataclass(frozen=True)

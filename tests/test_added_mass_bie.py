@@ -5,7 +5,8 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from swimmer.added_mass import DEFAULT_TOL, Method, added_mass, choose_nodes, scaled_difference
+from swimmer.added_mass import Method, added_mass, choose_nodes, scaled_difference
+from swimmer.defaults import ADDED_MASS_TOL
 from swimmer.added_mass.bie import added_mass_bie
 
 REFERENCE_NODES = 512
@@ -48,9 +49,9 @@ def test_convergence_is_spectral(b, theta):
 
 @pytest.mark.parametrize("b, theta", CASES)
 def test_automatic_resolution_reaches_requested_accuracy(b, theta):
-    nodes, estimate = choose_nodes(b, 1.1, theta, DEFAULT_TOL)
-    assert estimate <= DEFAULT_TOL
-    assert scaled_difference(b, added_mass(b, 1.1, theta), reference(b, theta)) <= DEFAULT_TOL
+    nodes, estimate = choose_nodes(b, 1.1, theta, ADDED_MASS_TOL)
+    assert estimate <= ADDED_MASS_TOL
+    assert scaled_difference(b, added_mass(b, 1.1, theta), reference(b, theta)) <= ADDED_MASS_TOL
     assert nodes <= (96 if b <= 1 else 192)  # no brute force, even for the thinnest links
 
 

@@ -56,7 +56,7 @@ def map_result(rows=None) -> dict:
 
 def map_file(b: float):
     """The cache file of the fluid table's row for ``b``."""
-    return maps._row_entry((float(b), L, 2, "bie", maps.DEFAULT_TOL))[0]
+    return maps._row_entry((float(b), L, 2, "bie", maps.ADDED_MASS_TOL))[0]
 
 
 @pytest.fixture(scope="module")

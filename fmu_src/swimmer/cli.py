@@ -33,16 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cache, interrupts, linear, maps, plots
+from . import cache, defaults, interrupts, linear, maps, plots
 from .added_mass import Method
+from .defaults import LINEAR_LIMIT, MAX_LINKS, MAX_LINKS_LINEAR, PAPER_B, PAPER_K, PAPER_T_END, RTOL_RANGE
 from .dynamics import Swimmer
 from .geometry import body_length
 from .outputs import check_file, check_folder
 from .params import (
-    LINEAR_LIMIT,
-    MAX_LINKS,
-    MAX_LINKS_LINEAR,
-    RTOL_RANGE,
     check_finite,
     check_n_links,
     check_positive,
@@ -50,19 +47,15 @@ from .params import (
     check_stiffness,
     check_vector,
 )
-from .simulate import DEFAULT_RTOL, CsvWriter, SimulationError, Trajectory, output_times, simulate
+from .simulate import CsvWriter, SimulationError, Trajectory, output_times, simulate
 
 PROG = "swimmer"
 EXIT_OK, EXIT_USAGE, EXIT_STOPPED = 0, 2, 3
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}  #: 128 + the signal's number, as shells report it
 MAX_SECONDS = 600.0  #: default wall-clock limit of one run (the watchdog's ``--max-seconds``)
 
-# The paper's nonlinear experiments (MODEL.md section 6): two links, eta0 = (u, v, Omega, theta1, dtheta1).
-PAPER_B = (0.1, 0.2)
-PAPER_K = (0.2, 0.35, 0.5)
-PAPER_L = 1.1
-PAPER_ETA0 = {"u": 1.0, "v": 0.0, "omega": 0.0, "theta": (0.1,), "dtheta": (0.0,)}
-PAPER_T_END = 80.0
+#: the initial state of the paper's nonlinear experiments (``defaults``), as ``Swimmer.state`` takes it
+PAPER_ETA0 = {"u": 1.0, "v": 0.0, "omega": 0.0, "theta": (defaults.PAPER_THETA1,), "dtheta": (0.0,)}
 SUMMARY_FIELDS = ("b", "k", "status", "t_final", "max_abs_theta1", "max_abs_beta", "drift_E", "drift_p", "drift_h")
 
 UNITS = ("units (nondimensional): lengths in a (semi-major axis of a link), times in a/U, velocities in U, "
@@ -228,7 +221,7 @@ def cmd_paper_runs(args: argparse.Namespace) -> int:
     try:
         for b in PAPER_B:
             for k in PAPER_K:
-                swimmer = Swimmer(b, [k], PAPER_L, method=method)
+                swimmer = Swimmer(b, [k], defaults.L, method=method)
                 y0 = swimmer.state(**PAPER_ETA0)
                 stem = out / f"b{b:g}_k{k:g}"
                 summary = run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, f"{stem}.csv", stem,
@@ -252,10 +245,10 @@ def _add_run_options(parser: argparse.ArgumentParser, t_end_default: float | Non
     else:
         group.add_argument("--t-end", type=float, default=t_end_default, metavar="T",
                            help="end time, > 0 (units a/U; default: %(default)g)")
-    group.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
+    group.add_argument("--rtol", type=float, default=defaults.RTOL,
                        help=f"relative tolerance of DOP853, in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}]; "
-                            "absolute tolerance 1e-2 * rtol (default: %(default)g)")
-    group.add_argument("--dt-out", type=float, default=0.01, metavar="DT",
+                            f"absolute tolerance {defaults.ATOL_RATIO:g} * rtol (default: %(default)g)")
+    group.add_argument("--dt-out", type=float, default=defaults.DT_OUT, metavar="DT",
                        help="output sampling interval, > 0 (units a/U; default: %(default)g)")
     group.add_argument("--max-seconds", type=float, default=MAX_SECONDS, metavar="S",
                        help="wall-clock limit of a run, > 0: a run that uses it, or whose rate after 10 s says it "
@@ -275,7 +268,7 @@ def _add_chain_options(parser: argparse.ArgumentParser) -> None:
     chain.add_argument("--k", type=float, nargs="*", default=[], metavar="K",
                        help="torsional spring stiffness of each hinge, >= 0, exactly N-1 values "
                             "(units rho*pi*a^2*U^2; required when N > 1)")
-    chain.add_argument("--l", type=float, default=1.1,
+    chain.add_argument("--l", type=float, default=defaults.L,
                        help="centre-to-hinge distance, > 1 (units a; default: %(default)g)")
 
 
@@ -352,7 +345,7 @@ def _add_map(subparsers) -> None:
     p.add_argument("--k", required=True, metavar="START:STOP:STEP",
                    help="stiffnesses, >= 0; for three links the same range for k1 and k2 (required)")
     p.add_argument("--cross-section", action="store_true", help="three links: only k1 = k2 = k")
-    p.add_argument("--l", type=float, default=1.1, help="centre-to-hinge distance, > 1 (default: %(default)g)")
+    p.add_argument("--l", type=float, default=defaults.L, help="centre-to-hinge distance, > 1 (default: %(default)g)")
     _add_added_mass_option(p)
     p.add_argument("--out", required=True, metavar="PATH", help="NetCDF file to write (required)")
     p.add_argument("--png", metavar="PATH", default=None,
@@ -473,7 +466,7 @@ def _add_paper_runs(subparsers) -> None:
     eta0 = PAPER_ETA0
     p = subparsers.add_parser(
         "paper-runs", help="the paper's six two-link nonlinear runs",
-        description=f"The nonlinear experiments of Jing & Kanso (2012): two links, l = {PAPER_L:g}, "
+        description=f"The nonlinear experiments of Jing & Kanso (2012): two links, l = {defaults.L:g}, "
                     f"b in {{{', '.join(f'{b:g}' for b in PAPER_B)}}}, "
                     f"k in {{{', '.join(f'{k:g}' for k in PAPER_K)}}}, "
                     f"eta0 = (u, v, Omega, theta1, dtheta1) = ({eta0['u']:g}, {eta0['v']:g}, {eta0['omega']:g}, "

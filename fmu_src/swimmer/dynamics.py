@@ -1,8 +1,8 @@
 """The swimmer's reduced equations of motion, its pose and its conserved quantities (``MODEL.md`` section 4).
 
 The integrated state is ``y = (u0, v0, Omega0, theta_1..n, thetadot_1..n, x0, y0, beta0)``, of
-length ``2n + 6``: the reduced state ``eta`` (``2n + 3``) followed by the pose of link 0.
-Nondimensional: lengths in ``a``, times in ``a / U``, masses in ``rho pi a^2``.
+length ``2n + 6``: the reduced state ``eta`` (``2n + 3``) followed by the pose of link 0, laid out
+as ``swimmer.state.StateLayout`` says. Nondimensional: lengths in ``a``, times in ``a / U``, masses in ``rho pi a^2``.
 """
 
 from __future__ import annotations
@@ -13,28 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg.lapack import dposv as _solve_spd
 
-from .added_mass import DEFAULT_TOL
+from .defaults import ADDED_MASS_TOL, L
 from .geometry import ContactMonitor
 from .inertia_model import InertiaModel, inertia_model
 from .mass_matrix import GeneralisedMass
 from .params import check_chain, check_stiffness, check_vector, warn_unvalidated_b
-
-
-@dataclass(frozen=True)
-class Conserved:
-    """Energy and momenta of one state (or arrays of them, one entry per sample).
-
-    ``E = T_body + T_fluid + V``; ``(px, py)`` the inertial linear momentum;
-    ``h = Pi + x0 py - y0 px`` the angular momentum about the origin.
-    """
-
-    E: np.ndarray
-    T_body: np.ndarray
-    T_fluid: np.ndarray
-    V: np.ndarray
-    px: np.ndarray
-    py: np.ndarray
-    h: np.ndarray
+from .state import Conserved, StateLayout
 
 
 @dataclass
@@ -61,14 +45,14 @@ class Swimmer:
 
     b: float
     k: np.ndarray
-    l: float = 1.1
+    l: float = L
     method: str = "bie"
-    tol: float = DEFAULT_TOL
+    tol: float = ADDED_MASS_TOL
     half_width: float | None = None
     surrogate: bool | None = None
     model: InertiaModel = field(init=False, repr=False)
     contact: ContactMonitor = field(init=False, repr=False)
-    _zeta_index: np.ndarray = field(init=False, repr=False)
+    layout: StateLayout = field(init=False, repr=False)
 
     def __post_init__(self):
         k = check_vector("k", self.k)
@@ -78,7 +62,7 @@ class Swimmer:
         self.model = inertia_model(self.b, self.l, self.n + 1, str(self.method), self.tol, self.half_width,
                                    self.surrogate)
         self.contact = ContactMonitor(self.b, self.l, self.n + 1)
-        self._zeta_index = np.r_[0:3, 3 + self.n : 3 + 2 * self.n]  # zeta = (u, v, Omega, thetadot) within y
+        self.layout = StateLayout(self.n)
 
     @property
     def n(self) -> int:
@@ -90,14 +74,13 @@ class Swimmer:
         return self.model.evaluate(theta)
 
     def split(self, y: np.ndarray):
-        """``(zeta, theta, pose)`` views of a full state ``y`` of length ``2n + 6``."""
-        n = self.n
-        zeta = np.concatenate((y[:3], y[3 + n : 3 + 2 * n]))
-        return zeta, y[3 : 3 + n], y[3 + 2 * n :]
+        """``(zeta, theta, pose)`` of a full state ``y`` of length ``2n + 6`` (``zeta`` a copy, the others views)."""
+        layout = self.layout
+        return y[layout.zeta], y[layout.theta], y[layout.pose]
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """``dy/dt`` of the full state (reduced equations plus pose), shape ``(2n + 6,)``."""
-        n = self.n
+        layout = self.layout
         zeta, theta, pose = self.split(y)
         inertia = self.model.evaluate(theta)
         M, dM = inertia.body + inertia.fluid, inertia.d_matrix
@@ -114,10 +97,10 @@ class Swimmer:
             raise np.linalg.LinAlgError(f"mass matrix not positive definite at theta={theta.tolist()}")
         c, s = math.cos(pose[2]), math.sin(pose[2])
         out = np.empty_like(y)
-        out[:3] = dzeta[:3]
-        out[3 : 3 + n] = zeta[3:]
-        out[3 + n : 3 + 2 * n] = dzeta[3:]
-        out[3 + 2 * n :] = (u * c - v * s, u * s + v * c, omega)
+        out[layout.velocity] = dzeta[:3]
+        out[layout.theta] = zeta[3:]
+        out[layout.dtheta] = dzeta[3:]
+        out[layout.pose] = (u * c - v * s, u * s + v * c, omega)
         return out
 
     def conserved(self, y: np.ndarray) -> Conserved:
@@ -131,10 +114,9 @@ class Swimmer:
         y = np.asarray(y, dtype=float)
         if y.ndim == 1:
             return self._conserved_one(y)
-        n = self.n
-        zeta = np.concatenate((y[:, :3], y[:, 3 + n : 3 + 2 * n]), axis=1)
-        theta = y[:, 3 : 3 + n]
-        x0, y0, beta = y[:, 3 + 2 * n], y[:, 4 + 2 * n], y[:, 5 + 2 * n]
+        layout = self.layout
+        zeta, theta = np.take(y, layout.zeta, axis=1), y[:, layout.theta]  # (``take``: C-ordered, as einsum sums)
+        x0, y0, beta = y[:, layout.pose].T
         inertia = self.model.evaluate_many(theta)
         t_body = 0.5 * np.einsum("si,sij,sj->s", zeta, inertia.body, zeta)
         t_fluid = 0.5 * np.einsum("si,sij,sj->s", zeta, inertia.fluid, zeta)
@@ -142,12 +124,13 @@ class Swimmer:
         g = np.einsum("sij,sj->si", inertia.body + inertia.fluid, zeta)  # momenta in link 0's frame
         c, s = np.cos(beta), np.sin(beta)
         px, py = c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1]
-        return Conserved(t_body + t_fluid + pot, t_body, t_fluid, pot, px, py, g[:, 2] + x0 * py - y0 * px)
+        return Conserved(E=t_body + t_fluid + pot, T_body=t_body, T_fluid=t_fluid, V=pot, px=px, py=py,
+                         h=g[:, 2] + x0 * py - y0 * px)
 
     def _conserved_one(self, y: np.ndarray) -> Conserved:
-        n = self.n
-        zeta, theta = y[self._zeta_index], y[3 : 3 + n]
-        x0, y0, beta = y[3 + 2 * n :].tolist()
+        layout = self.layout
+        zeta, theta = y[layout.zeta], y[layout.theta]
+        x0, y0, beta = y[layout.pose].tolist()
         inertia = self.model.evaluate(theta)
         body_zeta, fluid_zeta = inertia.body @ zeta, inertia.fluid @ zeta
         t_body, t_fluid = 0.5 * float(zeta @ body_zeta), 0.5 * float(zeta @ fluid_zeta)
@@ -155,7 +138,8 @@ class Swimmer:
         gx, gy, gw = (body_zeta[:3] + fluid_zeta[:3]).tolist()  # momenta in link 0's frame
         c, s = math.cos(beta), math.sin(beta)
         px, py = c * gx - s * gy, s * gx + c * gy
-        return Conserved(t_body + t_fluid + pot, t_body, t_fluid, pot, px, py, gw + x0 * py - y0 * px)
+        return Conserved(E=t_body + t_fluid + pot, T_body=t_body, T_fluid=t_fluid, V=pot, px=px, py=py,
+                         h=gw + x0 * py - y0 * px)
 
     def clearance(self, y: np.ndarray) -> tuple[float, tuple[int, int]]:
         """Signed contact margin of state ``y`` and the pair that sets it (see ``geometry.ContactMonitor``)."""

@@ -39,7 +39,8 @@ from numpy.polynomial import chebyshev
 from scipy.fft import dct
 
 from . import cache
-from .added_mass import DEFAULT_TOL, Method, added_mass, choose_nodes
+from .added_mass import Method, added_mass, choose_nodes
+from .defaults import ADDED_MASS_TOL
 from .geometry import check_configuration, min_clearance
 from .mass_matrix import GeneralisedMass, generalised_mass, generalised_parts
 from .params import check_chain, check_positive
@@ -140,7 +141,7 @@ class ChebyshevInertia:
         Fluid solves it took to build (0 when loaded from the cache).
     """
 
-    def __init__(self, b: float, l: float, n_links: int, half_width: float | None = None, tol: float = DEFAULT_TOL):
+    def __init__(self, b: float, l: float, n_links: int, half_width: float | None = None, tol: float = ADDED_MASS_TOL):
         b, l, n_links = check_chain(b, l, n_links)
         self.tol = check_positive("tol", tol)
         self.b, self.l, self.n = b, l, n_links - 1
@@ -347,7 +348,7 @@ class ChebyshevInertia:
 class DirectInertia:
     """A spectral solve per call; ``dM_added`` by fourth-order central differences with step ``h`` (rad)."""
 
-    def __init__(self, b: float, l: float, n_links: int, method: "str | Method" = "bie", tol: float = DEFAULT_TOL,
+    def __init__(self, b: float, l: float, n_links: int, method: "str | Method" = "bie", tol: float = ADDED_MASS_TOL,
                  h: float = 1e-3):
         self.b, self.l, n_links = check_chain(b, l, n_links)
         self.n = n_links - 1
@@ -425,7 +426,7 @@ class HybridInertia:
 
 
 @lru_cache(maxsize=16)
-def inertia_model(b: float, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL,
+def inertia_model(b: float, l: float, n_links: int, method: str = "bie", tol: float = ADDED_MASS_TOL,
                   half_width: float | None = None, surrogate: bool | None = None):
     """The mass-matrix model a simulation should use (cached per arguments).
 

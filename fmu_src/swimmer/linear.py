@@ -26,7 +26,8 @@ import numpy as np
 from numpy.polynomial import chebyshev
 from scipy.linalg import expm
 
-from .added_mass import DEFAULT_TOL, Method, added_mass, choose_nodes
+from .added_mass import Method, added_mass, choose_nodes
+from .defaults import ADDED_MASS_TOL
 from .inertia_model import chebyshev_coefficients, contact_free_half_width, inertia_model
 from .mass_matrix import generalised_parts
 from .params import check_chain, check_stiffness, warn_unvalidated_b
@@ -67,7 +68,7 @@ class CoastData:
     accuracy: float
 
 
-def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL) -> CoastData:
+def coast_data(b: float, l: float, n_links: int, method: str = "bie", tol: float = ADDED_MASS_TOL) -> CoastData:
     """Fluid data at the straight shape: ``M(0)``, ``dM_i(0) e1`` and the Hessian of ``M_uu`` at 0.
 
     With the spectral method they come from one-dimensional Chebyshev interpolants of
@@ -245,7 +246,7 @@ class Stability:
         return float(self.eigenvalues.real.max())
 
 
-def analyse(A: np.ndarray, accuracy: float = DEFAULT_TOL) -> Stability:
+def analyse(A: np.ndarray, accuracy: float = ADDED_MASS_TOL) -> Stability:
     """Eigenvalues, verdict (see ``Stability.tolerance``) and dominant mode of ``A``.
 
     ``accuracy``: the scaled accuracy of the fluid data ``A`` was built from (``CoastData.accuracy``).

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import cache
-from .added_mass import DEFAULT_TOL
+from .defaults import ADDED_MASS_TOL, L
 from .linear import analyse, coast_data, jacobian_parts
 from .params import check_chain
 
@@ -87,7 +87,7 @@ class FluidTable:
     corners: np.ndarray
 
 
-def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie", tol: float = DEFAULT_TOL,
+def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie", tol: float = ADDED_MASS_TOL,
                 progress: bool = False, workers: int = 1) -> FluidTable:
     """The characteristic-polynomial data for each ``b`` (one fluid solve set per ``b``, cached on disk).
 
@@ -258,8 +258,8 @@ def max_real_part(a: np.ndarray) -> np.ndarray:
     return np.where(one_real, cardano, trig)
 
 
-def stability_map(b_values: np.ndarray, ks: list[np.ndarray], l: float = 1.1, method: str = "bie",
-                  tol: float = DEFAULT_TOL, progress: bool = False, with_max_real: bool = True,
+def stability_map(b_values: np.ndarray, ks: list[np.ndarray], l: float = L, method: str = "bie",
+                  tol: float = ADDED_MASS_TOL, progress: bool = False, with_max_real: bool = True,
                   cross_section: bool = False, workers: int = 1):
     """The stability map over ``b x k_1 x .. x k_n`` as an ``xarray.Dataset``.
 
@@ -302,7 +302,7 @@ def stability_map(b_values: np.ndarray, ks: list[np.ndarray], l: float = 1.1, me
     )
 
 
-def boundaries(b: float, n_links: int, l: float = 1.1, tol: float = DEFAULT_TOL) -> np.ndarray:
+def boundaries(b: float, n_links: int, l: float = L, tol: float = ADDED_MASS_TOL) -> np.ndarray:
     """The ``k >= 0`` where the verdict can change at this ``b``, as roots of polynomials in ``k``, sorted.
 
     Two links: ``a_1, a_2`` are affine in ``k`` and ``a_1^2 - 4 a_2`` quadratic. Three links with
@@ -407,8 +407,8 @@ def stable_regions(ds) -> list[Region]:
     return sorted(regions, key=lambda r: -r.size)
 
 
-def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = 1.1, xtol: float = 1e-4,
-                    tol: float = DEFAULT_TOL, cross_section: bool = False, method: str = "bie") -> float:
+def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = L, xtol: float = 1e-4,
+                    tol: float = ADDED_MASS_TOL, cross_section: bool = False, method: str = "bie") -> float:
     """The ``b`` in ``[lo, hi]`` above which some ``k`` on the grid ``ks`` is stable, by bisection to ``xtol``.
 
     Requires no stable point at ``lo`` and some at ``hi``. ``cross_section``: three links with

@@ -12,12 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .defaults import link_inertia
 from .geometry import centre_hessian, centre_jacobian, centres
 
 
 def body_mass(b: float, n_links: int) -> np.ndarray:
-    """Diagonal of ``M_body``: ``(m, m, J)`` per link with ``m = b``, ``J = b (1 + b^2) / 4``; shape ``(3N,)``."""
-    return np.tile([b, b, b * (1.0 + b * b) / 4.0], n_links)
+    """Diagonal of ``M_body``: ``(m, m, J)`` per link (``defaults.link_inertia``); shape ``(3N,)``."""
+    m, J = link_inertia(b)
+    return np.tile([m, m, J], n_links)
 
 
 def velocity_map(theta: np.ndarray, l: float) -> np.ndarray:

@@ -10,22 +10,9 @@ import math
 
 import numpy as np
 
+from .defaults import B_MIN, B_VALIDATED, K_MIN, L_MIN, MAX_LINKS, RTOL_RANGE
+
 LOG = logging.getLogger(__name__)
-
-MAX_LINKS = 12  #: largest chain the package accepts (dense solves grow as (3 N Q)^3)
-#: largest chain the linearisation (``swimmer stability``) takes, and why (measured 2.6 s for 4
-#: links, 23 s for 5, over 3 minutes for 6)
-MAX_LINKS_LINEAR = 5
-LINEAR_LIMIT = (" for the linearisation (its contact-free box is found from 9^(N-1) sampled shapes: "
-                "23 s for 5 links, minutes beyond)")
-#: the aspect ratios the accuracy tables (docs/convergence.md, docs/generate_tables.py) cover
-B_VALIDATED = (0.01, 2.0)
-# The smallest values allowed where a bound is strict (b > 0, l > 1), as doubles: the FMU's model
-# description declares them as its min attributes, which FMI defines as inclusive.
-B_MIN = math.nextafter(0.0, math.inf)  #: b > 0
-L_MIN = math.nextafter(1.0, math.inf)  #: l > 1
-K_MIN = 0.0  #: k_i >= 0
-
 
 def plain(value) -> str:
     """``value`` as it reads in a message: numpy scalars as plain Python numbers (``-0.35``, not
@@ -121,11 +108,6 @@ def check_positive(name: str, value: float) -> float:
     if x <= 0.0:
         raise ValueError(f"{name} must be > 0, got {x!r}")
     return x
-
-
-#: relative tolerances the integrator honours: scipy's DOP853 raises anything below 100 machine
-#: epsilons (2.2e-14) to that, with a warning
-RTOL_RANGE = (100 * float(np.finfo(float).eps), 1e-2)
 
 
 def check_rtol(rtol: float) -> float:

@@ -26,13 +26,13 @@ from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
 from . import interrupts
-from .dynamics import Conserved, Swimmer
+from .defaults import ATOL_RATIO, DT_OUT, RTOL
+from .dynamics import Swimmer
 from .geometry import ContactError
 from .inertia_model import DirectInertia, HybridInertia
 from .params import check_positive, check_rtol, check_vector
+from .state import CONSERVED, Conserved, StateLayout
 
-DEFAULT_RTOL = 1e-10
-ATOL_RATIO = 1e-2  #: absolute tolerance = ATOL_RATIO * rtol (the state's entries are O(0.1 .. 1))
 CHUNK = 64  #: samples per chunk handed on by ``simulate`` (fixed, so that the results do not depend on timing)
 
 
@@ -57,7 +57,7 @@ class Trajectory:
     t : ndarray, shape (samples,)
         Times.
     y : ndarray, shape (samples, 2n+6)
-        States ``(u, v, Omega, theta.., dtheta.., x, y, beta)``.
+        States ``(u, v, Omega, theta.., dtheta.., x, y, beta)`` (``swimmer.state``).
     conserved : Conserved
         Energy and momenta at each sample.
     n : int
@@ -72,15 +72,15 @@ class Trajectory:
     n: int
     nfev: int
 
+    @property
+    def layout(self) -> StateLayout:
+        """Where each part of a state lies in the rows of ``y``."""
+        return StateLayout(self.n)
+
     def columns(self) -> dict[str, np.ndarray]:
         """The CSV columns in interface order: ``t, x, y, beta, u, v, Omega, theta.., dtheta.., E, ..``."""
-        n, y, c = self.n, self.y, self.conserved
-        cols = {"t": self.t, "x": y[:, 2 * n + 3], "y": y[:, 2 * n + 4], "beta": y[:, 2 * n + 5],
-                "u": y[:, 0], "v": y[:, 1], "Omega": y[:, 2]}
-        cols.update({f"theta{i + 1}": y[:, 3 + i] for i in range(n)})
-        cols.update({f"dtheta{i + 1}": y[:, 3 + n + i] for i in range(n)})
-        cols.update({name: getattr(c, name) for name in ("E", "T_body", "T_fluid", "V", "px", "py", "h")})
-        return cols
+        conserved = {name: getattr(self.conserved, name) for name in CONSERVED}
+        return {"t": self.t, **self.layout.columns(self.y), **conserved}
 
     @classmethod
     def from_columns(cls, columns, n: int) -> "Trajectory":
@@ -88,12 +88,9 @@ class Trajectory:
         and ``E, T_body, ..``), such as a CSV's or an FMU's outputs. With one link (``n = 0``) ``V``
         may be absent: there is no spring."""
         t = np.asarray(columns["t"] if "t" in columns else columns["time"], dtype=float)
-        names = (["u", "v", "Omega"] + [f"theta{i + 1}" for i in range(n)] + [f"dtheta{i + 1}" for i in range(n)]
-                 + ["x", "y", "beta"])
-        y = np.column_stack([np.asarray(columns[name], dtype=float) for name in names])
         parts = {name: np.asarray(columns[name], dtype=float) if name in columns or n else np.zeros_like(t)
-                 for name in ("E", "T_body", "T_fluid", "V", "px", "py", "h")}
-        return cls(t, y, Conserved(**parts), n, 0)
+                 for name in CONSERVED}
+        return cls(t, StateLayout(n).from_columns(columns), Conserved(**parts), n, 0)
 
     def write_csv(self, path) -> None:
         """Write the columns (header row, then one row per sample, 17 significant digits)."""
@@ -103,8 +100,8 @@ class Trajectory:
     @classmethod
     def concatenate(cls, parts: "list[Trajectory]") -> "Trajectory":
         """One trajectory of consecutive ``parts`` (its ``nfev`` the last part's)."""
-        conserved = Conserved(*(np.concatenate([getattr(p.conserved, f) for p in parts])
-                                for f in Conserved.__dataclass_fields__))
+        conserved = Conserved(**{name: np.concatenate([getattr(p.conserved, name) for p in parts])
+                                 for name in CONSERVED})
         return cls(np.concatenate([p.t for p in parts]), np.concatenate([p.y for p in parts]), conserved,
                    parts[0].n, parts[-1].nfev)
 
@@ -128,7 +125,7 @@ class CsvWriter:
         self.path, self.rows = path, 0
         self._file = open(path, "w", newline="")
         self._writer = csv.writer(self._file)
-        names = Trajectory(np.zeros(0), np.zeros((0, 2 * n + 6)), Conserved(*[np.zeros(0)] * 7), n, 0).columns()
+        names = ["t", *StateLayout(n).interface_names, *CONSERVED]
         self._writer.writerow(names)
         self._file.flush()
 
@@ -216,19 +213,20 @@ class Stepper:
     would take too long stops, and a progress bar moves even within one long step.
     """
 
-    def __init__(self, swimmer: Swimmer, y0, rtol: float = DEFAULT_RTOL, t0: float = 0.0):
+    def __init__(self, swimmer: Swimmer, y0, rtol: float = RTOL, t0: float = 0.0):
         self.swimmer = swimmer
         self.watchdog: Watchdog | None = None
         self.progress: Callable[[float], None] | None = None
         self.rtol = check_rtol(rtol)
-        y0 = check_vector("initial state", y0, 2 * swimmer.n + 6)
+        self._pose = swimmer.layout.pose
+        y0 = check_vector("initial state", y0, swimmer.layout.size)
         value, pair = swimmer.clearance(y0)
         if value <= 0.0:
             raise ValueError(f"initial shape has links {pair[0]} and {pair[1]} touching or overlapping")
         self.t, self.y = float(t0), y0
-        self._origin = y0[-3:].copy()
+        self._origin = y0[self._pose].copy()
         relative = y0.copy()
-        relative[-3:] = 0.0
+        relative[self._pose] = 0.0
         # one solver for the whole trajectory: stepped on demand, sampled on its dense output
         try:
             self._solver = DOP853(self._rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
@@ -263,8 +261,9 @@ class Stepper:
         x0, y0, beta0 = self._origin
         c, s = math.cos(beta0), math.sin(beta0)
         out = relative.copy()
-        dx, dy, dbeta = relative[..., -3], relative[..., -2], relative[..., -1]
-        out[..., -3], out[..., -2], out[..., -1] = x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta
+        ix, iy, ibeta = range(self._pose.start, self._pose.stop)
+        dx, dy, dbeta = relative[..., ix], relative[..., iy], relative[..., ibeta]
+        out[..., ix], out[..., iy], out[..., ibeta] = x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta
         return out
 
     @property
@@ -399,7 +398,7 @@ def output_times(t_end: float, dt_out: float) -> np.ndarray:
     return times if math.isclose(times[-1], t_end, rel_tol=1e-12) else np.append(times, t_end)
 
 
-def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = 0.01, rtol: float = DEFAULT_RTOL,
+def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = DT_OUT, rtol: float = RTOL,
              sink: SampleSink | None = None, max_seconds: float | None = None,
              progress: Callable[[float], None] | None = None) -> Trajectory:
     """Integrate from ``y0`` at ``t = 0`` to ``t_end`` and sample every ``dt_out``.

@@ -37,7 +37,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from swimmer.params import MAX_LINKS, check_n_links
+from swimmer.defaults import MAX_LINKS
+from swimmer.params import check_n_links
 
 from . import interface, runtime
 

@@ -14,14 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from swimmer.params import B_MIN, K_MIN, L_MIN, RTOL_RANGE
+from swimmer import defaults
+from swimmer.defaults import ATOL_RATIO, B_MIN, K_MIN, L_MIN, RTOL_RANGE
+from swimmer.state import StateLayout, unit
 
-DEFAULT_B = 0.1
-DEFAULT_L = 1.1
-DEFAULT_K = 0.35
-DEFAULT_RTOL = 1e-10
-DEFAULT_THETA1 = 0.1  #: the paper's perturbation of the first hinge
-STOP_TIME, STEP_SIZE = 80.0, 0.01  #: the default experiment
+DEFAULT_B, DEFAULT_K = 0.1, 0.35  #: one of the paper's experiments (``swimmer.defaults``)
+STOP_TIME, STEP_SIZE = defaults.PAPER_T_END, defaults.DT_OUT  #: the default experiment
 
 #: unit name -> exponent of rad in its BaseUnit (every other exponent is 0: the scales are nondimensional)
 UNITS = {
@@ -56,13 +54,13 @@ def parameters(n_links: int) -> list[Variable]:
     out = [Variable("b", "aspect ratio b/a of every link (semi-minor over semi-major axis), > 0", "1", DEFAULT_B,
                     B_MIN)]
     if n:
-        out.append(Variable("l", "distance from a link's centre to its hinge, in units of a, > 1", "a", DEFAULT_L,
+        out.append(Variable("l", "distance from a link's centre to its hinge, in units of a, > 1", "a", defaults.L,
                             L_MIN))
     out += [Variable(f"k{i}", f"torsional spring stiffness of hinge {i}, >= 0, in units of rho pi a^2 U^2 per rad",
                      "rho.pi.a2.U2/rad", DEFAULT_K, K_MIN) for i in range(1, n + 1)]
     out += [
         Variable("rtol", f"relative tolerance of the DOP853 integrator, in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}] "
-                 "(absolute tolerance 1e-2 rtol)", "1", DEFAULT_RTOL, *RTOL_RANGE),
+                 f"(absolute tolerance {ATOL_RATIO:g} rtol)", "1", defaults.RTOL, *RTOL_RANGE),
         Variable("added_mass", "added-mass model: 'bie' (spectral boundary integrals, automatic resolution to "
                  "1e-10, through a cached Chebyshev surrogate for 2 and 3 links), 'bie:Q' (Q nodes per link) or "
                  "'panels:P' (P Hess-Smith panels per link, first order, for quick looks)", None, "bie"),
@@ -74,42 +72,44 @@ def parameters(n_links: int) -> list[Variable]:
         Variable("Omega_start", "initial angular velocity of link 0, in units of U/a", "rad.U/a", 0.0),
     ]
     out += [Variable(f"theta{i}_start", f"initial angle of hinge {i} (link {i} relative to link {i - 1}), rad; "
-                     "the links must not touch", "rad", DEFAULT_THETA1 if i == 1 else 0.0) for i in range(1, n + 1)]
+                     "the links must not touch", "rad", defaults.PAPER_THETA1 if i == 1 else 0.0)
+            for i in range(1, n + 1)]
     out += [Variable(f"dtheta{i}_start", f"initial rate of hinge {i}, in units of U/a", "rad.U/a", 0.0)
             for i in range(1, n + 1)]
     return out
 
 
+def _output_description(name: str, n: int) -> str:
+    """What the output ``name`` of a chain with ``n`` hinges means, and its unit in words."""
+    stem = name.rstrip("0123456789")
+    if stem in ("theta", "dtheta"):
+        i = int(name[len(stem):])
+        return (f"angle of hinge {i} (link {i} relative to link {i - 1}), rad" if stem == "theta"
+                else f"rate of change of theta{i}, in units of U/a")
+    energy = ", in units of rho pi a^2 U^2"
+    return {
+        "x": "x of link 0's centre, in units of a",
+        "y": "y of link 0's centre, in units of a",
+        "beta": "angle of link 0's major axis to the x axis, rad (not wrapped)",
+        "u": "velocity of link 0 along its major axis (body frame), in units of U",
+        "v": "velocity of link 0 along its minor axis (body frame), in units of U",
+        "Omega": "angular velocity of link 0, in units of U/a",
+        "E": "total energy " + ("T_body + T_fluid + V" if n else "T_body + T_fluid") + " (conserved)" + energy,
+        "T_body": "kinetic energy of the links" + energy,
+        "T_fluid": "kinetic energy of the fluid (added mass)" + energy,
+        "V": "elastic energy of the springs" + energy,
+        "px": "x component of the total (body + fluid) linear momentum (conserved), in units of rho pi a^2 U",
+        "py": "y component of the total linear momentum (conserved), in units of rho pi a^2 U",
+        "h": "total angular momentum about the origin (conserved), in units of rho pi a^3 U",
+    }[name]
+
+
 def outputs(n_links: int) -> list[Variable]:
-    """Outputs of the ``n_links`` FMU, in the order of the core's CSV columns, then the links."""
-    n = n_links - 1
-    energy, momentum = "rho.pi.a2.U2", "rho.pi.a2.U"
-    out = [
-        Variable("x", "x of link 0's centre, in units of a", "a"),
-        Variable("y", "y of link 0's centre, in units of a", "a"),
-        Variable("beta", "angle of link 0's major axis to the x axis, rad (not wrapped)", "rad"),
-        Variable("u", "velocity of link 0 along its major axis (body frame), in units of U", "U"),
-        Variable("v", "velocity of link 0 along its minor axis (body frame), in units of U", "U"),
-        Variable("Omega", "angular velocity of link 0, in units of U/a", "rad.U/a"),
-    ]
-    out += [Variable(f"theta{i}", f"angle of hinge {i} (link {i} relative to link {i - 1}), rad", "rad")
-            for i in range(1, n + 1)]
-    out += [Variable(f"dtheta{i}", f"rate of change of theta{i}, in units of U/a", "rad.U/a") for i in range(1, n + 1)]
-    out += [
-        Variable("E", "total energy " + ("T_body + T_fluid + V" if n else "T_body + T_fluid")
-                 + " (conserved), in units of rho pi a^2 U^2", energy),
-        Variable("T_body", "kinetic energy of the links, in units of rho pi a^2 U^2", energy),
-        Variable("T_fluid", "kinetic energy of the fluid (added mass), in units of rho pi a^2 U^2", energy),
-    ]
-    if n:
-        out.append(Variable("V", "elastic energy of the springs, in units of rho pi a^2 U^2", energy))
-    out += [
-        Variable("px", "x component of the total (body + fluid) linear momentum (conserved), "
-                 "in units of rho pi a^2 U", momentum),
-        Variable("py", "y component of the total linear momentum (conserved), in units of rho pi a^2 U", momentum),
-        Variable("h", "total angular momentum about the origin (conserved), in units of rho pi a^3 U",
-                 "rho.pi.a3.U"),
-    ]
+    """Outputs of the ``n_links`` FMU: the state and the conserved quantities in the order of the
+    core's CSV columns (``swimmer.state.StateLayout``), then the links' poses."""
+    layout = StateLayout(n_links - 1)
+    out = [Variable(name, _output_description(name, layout.n), unit(name))
+           for name in layout.interface_names + layout.conserved_names]
     for j in range(n_links):
         out += [
             Variable(f"link{j}_x", f"x of link {j}'s centre, in units of a", "a"),

@@ -25,7 +25,6 @@ import math
 import os
 import sys
 from contextlib import contextmanager
-from dataclasses import fields
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, where the host has not loaded it yet
@@ -35,10 +34,12 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, 
 from pythonfmu.enums import Fmi2Status  # noqa: E402
 
 import swimmer  # noqa: E402
+from swimmer import defaults  # noqa: E402
 from swimmer.cache import tree_digest  # noqa: E402
-from swimmer.dynamics import Conserved, Swimmer  # noqa: E402
+from swimmer.dynamics import Swimmer  # noqa: E402
 from swimmer.geometry import link_poses  # noqa: E402
 from swimmer.simulate import SimulationError, Stepper, Watchdog  # noqa: E402
+from swimmer.state import StateLayout  # noqa: E402
 
 from . import interface  # noqa: E402
 from .interface import LOG_CATEGORIES, STEP_SIZE, STOP_TIME  # noqa: E402
@@ -47,7 +48,6 @@ _MAX_AHEAD = 64  #: most communication points whose outputs one batch computes
 
 
 _STATE_FORMAT = 1  #: version of the FMU state's layout (a state of another layout is refused)
-_CONSERVED = [f.name for f in fields(Conserved)]  #: E, T_body, T_fluid, V, px, py, h
 #: default wall-clock limit (s) of one fmi2DoStep (``$SWIMMER_FMU_STEP_SECONDS`` overrides): a step that
 #: uses it, or whose rate after 10 s says it would, ends with fmi2Error naming why it is slow
 #: (``swimmer.simulate.Watchdog``)
@@ -110,7 +110,7 @@ class SwimmerSlave(Fmi2Slave):
         self._interface = interface.parameters(n_links) + interface.outputs(n_links)
         self._parameters = {v.name: v.start for v in interface.parameters(n_links)}
         self._output_names = [v.name for v in interface.outputs(n_links)]
-        self._conserved_index = [_CONSERVED.index(name) for name in self._output_names if name in _CONSERVED]
+        self._layout = StateLayout(n_links - 1)
         self._values = [0.0] * len(self._output_names)
         self._ahead: dict[float, tuple[list, list]] = {}  # time -> (state, outputs) for coming steps
         self._start_time = 0.0
@@ -336,7 +336,7 @@ class SwimmerSlave(Fmi2Slave):
                            f"invalid parameters: {name} must be a finite real number, got {value!r}")
         try:
             with self._core_logs(logging.INFO):
-                model = Swimmer(p["b"], [p[f"k{i}"] for i in range(1, n + 1)], p.get("l", interface.DEFAULT_L),
+                model = Swimmer(p["b"], [p[f"k{i}"] for i in range(1, n + 1)], p.get("l", defaults.L),
                                 method=p["added_mass"])
                 y0 = model.state(theta=[p[f"theta{i}_start"] for i in range(1, n + 1)],
                                  dtheta=[p[f"dtheta{i}_start"] for i in range(1, n + 1)],
@@ -380,23 +380,27 @@ class SwimmerSlave(Fmi2Slave):
             self._show(stepper.y)
             return
         states = stepper.interpolate(times)
-        conserved = np.column_stack(list(vars(self._swimmer.conserved(states)).values()))[:, self._conserved_index]
+        conserved = np.column_stack(self._conserved(states))
         rows = [self._row(y, c) for y, c in zip(states, conserved.tolist(), strict=True)]
         self._ahead = {t: (state, row) for t, state, row in zip(times[1:], states[1:].tolist(), rows[1:], strict=True)}
         self._values = rows[0]
 
     def _show(self, y: np.ndarray) -> None:
         """Fill the outputs from the full state ``y`` (see ``swimmer.dynamics``)."""
-        conserved = list(vars(self._swimmer.conserved(y)).values())
-        self._values = self._row(y, [conserved[i] for i in self._conserved_index])
+        self._values = self._row(y, self._conserved(y))
+
+    def _conserved(self, y: np.ndarray) -> list:
+        """The conserved quantities of a state (or of rows of states) that are outputs, in
+        ``StateLayout.conserved_names`` order."""
+        conserved = self._swimmer.conserved(y)
+        return [getattr(conserved, name) for name in self._layout.conserved_names]
 
     def _row(self, y: np.ndarray, conserved: list[float]) -> list[float]:
-        """The outputs in ``interface.outputs`` order from a full state and those of its ``E, T_body,
-        T_fluid, V, px, py, h`` (the fields of ``swimmer.dynamics.Conserved``) that are outputs."""
-        n = self.N_LINKS - 1
-        links = link_poses(y[3 : 3 + n], self._swimmer.l, y[2 * n + 3 :])
-        return [*y[2 * n + 3 :].tolist(), *y[: 2 * n + 3].tolist(), *conserved,
-                *(value for link in links for value in link)]
+        """The outputs in ``interface.outputs`` order from a full state and its conserved quantities
+        that are outputs (``_conserved``)."""
+        layout = self._layout
+        links = link_poses(y[layout.theta], self._swimmer.l, y[layout.pose])
+        return [*y[layout.interface_order].tolist(), *conserved, *(value for link in links for value in link)]
 
     # -- errors and logs ------------------------------------------------------------------------
 

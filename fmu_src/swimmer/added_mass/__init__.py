@@ -22,13 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..defaults import ADDED_MASS_TOL, link_inertia
 from ..geometry import check_configuration, min_gap
 from .bie import added_mass_bie
 from .panels import added_mass_panels
 
 LOG = logging.getLogger(__name__)
 
-DEFAULT_TOL = 1e-10  #: default accuracy of the automatic resolution (scaled, see module docstring)
 NODE_LADDER = (24, 32, 48, 64, 96, 128, 192, 256, 384, 512)  #: node counts tried, coarse to fine
 
 
@@ -74,7 +74,8 @@ class Method:
 def inertia_scale(b: float, added: np.ndarray) -> np.ndarray:
     """Per-mode scale ``s = diag(M_body + M_added)``, shape ``(3N,)`` (see module docstring)."""
     n_links = added.shape[0] // 3
-    body = np.tile([b, b, b * (1.0 + b * b) / 4.0], n_links)
+    m, J = link_inertia(b)
+    body = np.tile([m, m, J], n_links)
     return body + np.diag(added)
 
 
@@ -88,7 +89,7 @@ def scaled_difference(b: float, first: np.ndarray, second: np.ndarray) -> float:
     return float(np.max(np.abs(first - second) / np.sqrt(np.outer(s, s))))
 
 
-def choose_nodes(b: float, l: float, theta, tol: float = DEFAULT_TOL) -> tuple[int, float]:
+def choose_nodes(b: float, l: float, theta, tol: float = ADDED_MASS_TOL) -> tuple[int, float]:
     """Nodes per link for which the spectral solver reaches the scaled accuracy ``tol``.
 
     Walks up ``NODE_LADDER`` and stops at the first count whose matrix differs from the previous
@@ -139,7 +140,7 @@ def _why_unresolved(b: float, l: float, theta: np.ndarray) -> str:
     return f"at theta = ({angles}) links {i} and {j} are nearly touching (gap {gap:.3g}, in units of a)"
 
 
-def added_mass(b: float, l: float, theta, method: "str | Method" = "bie", tol: float = DEFAULT_TOL) -> np.ndarray:
+def added_mass(b: float, l: float, theta, method: "str | Method" = "bie", tol: float = ADDED_MASS_TOL) -> np.ndarray:
     """The added mass matrix of the chain, symmetric, shape ``(3N, 3N)``, in link 0's frame.
 
     Parameters
