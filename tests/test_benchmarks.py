@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from swimmer.added_mass import Method, added_mass, choose_nodes
+from swimmer.cli import parse_range
 from swimmer.dynamics import Swimmer
 from swimmer.inertia_model import ChebyshevInertia
-from swimmer.maps import parse_range, stability_map
+from swimmer.maps import stability_map
 from swimmer.simulate import simulate
 
 

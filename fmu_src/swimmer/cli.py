@@ -24,6 +24,7 @@ import csv
 import dataclasses
 import json
 import logging
+import math
 import os
 import signal
 import sys
@@ -358,6 +359,33 @@ def _add_map(subparsers) -> None:
     p.set_defaults(func=cmd_map)
 
 
+def parse_range(spec: str, name: str) -> np.ndarray:
+    """``"start:stop:step"`` (inclusive of ``stop``) or a single value, as an increasing array.
+
+    Raises ``ValueError`` for an empty, reversed or non-finite range, naming the option.
+    """
+    parts = str(spec).split(":")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{name} must be finite, got {spec!r}")
+    if len(values) == 1:
+        return np.array(values)
+    if len(values) != 3:
+        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}")
+    start, stop, step = values
+    if step <= 0:
+        raise ValueError(f"{name}: STEP must be > 0, got {spec!r}")
+    if stop < start:
+        raise ValueError(f"{name}: the range {spec!r} is reversed (STOP < START)")
+    count = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if count > 10_000_000:
+        raise ValueError(f"{name}: the range {spec!r} has {count} values, too many")
+    return start + step * np.arange(count)
+
+
 def cmd_map(args: argparse.Namespace) -> int:
     """``swimmer map``: the stability map, its regions and the bluff threshold."""
     n_links = check_n_links(args.links)
@@ -365,8 +393,8 @@ def cmd_map(args: argparse.Namespace) -> int:
         raise ValueError(f"--links must be 2 or 3 for a map, got {n_links}")
     if args.cross_section and n_links != 3:
         raise ValueError("--cross-section needs --links 3")
-    b = maps.parse_range(args.b, "--b")
-    k = maps.parse_range(args.k, "--k")
+    b = parse_range(args.b, "--b")
+    k = parse_range(args.k, "--k")
     if b.min() <= 0 or k.min() < 0:
         raise ValueError("--b must be > 0 and --k >= 0 throughout the range")
     ks = [k] if n_links == 2 or args.cross_section else [k, k]
@@ -386,7 +414,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     regions = maps.stable_regions(ds)
     ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
     try:
-        threshold = _bluff(ds, ks, args.l, args.cross_section)
+        threshold = maps.bluff_threshold_of(ds, ks, args.l, args.cross_section)
     except ValueError as err:  # report it, but keep the map
         print(f"{PROG}: warning: bluff threshold not found: {err}", file=sys.stderr)
         threshold = None
@@ -394,14 +422,11 @@ def cmd_map(args: argparse.Namespace) -> int:
         ds.attrs["bluff_threshold_b"] = threshold
     ds.to_netcdf(out, engine="scipy")
     if len(ds["stable"].dims) == 2:
-        maps.plot_map(ds, regions, figure)
+        plots.plot_map(ds, regions, figure)
     else:
-        maps.plot_volume(ds, figure)
+        plots.plot_volume(ds, figure)
     for r in regions:  # the dominant mode at each region's representative point
-        ks = [v for d, v in r.point.items() if d != "b"]
-        ks = ks * (n_links - 1) if args.cross_section else ks
-        data = linear.coast_data(r.point["b"], args.l, n_links, method)
-        mode = linear.analyse(linear.jacobian(data, ks), data.accuracy)
+        data, mode, ks = maps.region_mode(ds, r)
         path = out.with_name(f"{out.stem}_R{r.label}_mode.png")
         plots.plot_mode(data.b, data.l, mode.mode, mode.frequency, path,
                         title=f"R{r.label} at b={r.point['b']:.3g}, k={', '.join(f'{v:.3g}' for v in ks)}")
@@ -415,20 +440,6 @@ def cmd_map(args: argparse.Namespace) -> int:
     if threshold is not None:
         print(f"bluff region begins at b = {threshold:.5f} (bisection to 1e-4)")
     return EXIT_OK
-
-
-def _bluff(ds, ks, l: float, cross_section: bool):
-    """The bluff threshold when the grid has ``b > 1`` columns with and without stable points, else ``None``."""
-    b = ds["b"].values
-    any_stable = ds["stable"].values.reshape(len(b), -1).any(axis=1)
-    bluff = b > 1.0
-    if not (any_stable[bluff].any() and (~any_stable[bluff]).any()):
-        return None
-    first = int(np.argmax(bluff & any_stable))
-    if first == 0 or any_stable[first - 1] or b[first - 1] < 1.0:
-        return None
-    return maps.bluff_threshold(ks, float(b[first - 1]), float(b[first]), l, cross_section=cross_section,
-                                method=ds.attrs["added_mass"])
 
 
 def _add_simulate(subparsers) -> None:

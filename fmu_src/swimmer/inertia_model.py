@@ -35,10 +35,8 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from numpy.polynomial import chebyshev
-from scipy.fft import dct
 
-from . import cache
+from . import cache, chebyshev
 from .added_mass import Method, added_mass, choose_nodes
 from .defaults import ADDED_MASS_TOL
 from .geometry import check_configuration, min_clearance
@@ -101,29 +99,6 @@ def _scaled_error(predicted: np.ndarray, exact: np.ndarray) -> float:
     return float(np.max(np.abs(predicted - exact) / np.sqrt(np.outer(d, d))))
 
 
-def chebyshev_coefficients(values: np.ndarray, n_dims: int) -> np.ndarray:
-    """Chebyshev coefficients of the interpolant of ``values`` on the tensor grid of second-kind points (DCT-I)."""
-    coef = values
-    for axis in range(n_dims):
-        degree = values.shape[axis] - 1
-        coef = dct(coef, type=1, axis=axis) / degree
-        index = [slice(None)] * coef.ndim
-        for end in (0, degree):
-            index[axis] = end
-            coef[tuple(index)] *= 0.5
-    return coef
-
-
-def _series_at(coef: np.ndarray, x: np.ndarray, n_dims: int) -> np.ndarray:
-    """Evaluate the tensor series ``coef`` (leading ``n_dims`` axes) at the points ``x`` (samples, n_dims)."""
-    angle = np.arccos(np.clip(x, -1.0, 1.0))
-    out = coef
-    for m in range(n_dims):
-        basis = np.cos(angle[:, m, None] * np.arange(coef.shape[m]))  # (samples, length of axis m)
-        out = np.einsum("sa,a...->s...", basis, out) if m == 0 else np.einsum("sa,sa...->s...", basis, out)
-    return out
-
-
 class ChebyshevInertia:
     """Chebyshev surrogate of ``M(Theta)`` on ``[-half_width, half_width]^n`` (see module docstring).
 
@@ -182,7 +157,7 @@ class ChebyshevInertia:
         ``S = diag(1, -1, .., -1)`` (``MODEL.md`` section 3); grid point ``k`` mirrors to ``degree - k``.
         """
         n, size = self.n, self.n + 3
-        x = np.cos(np.pi * np.arange(degree + 1) / degree)
+        x = chebyshev.points(degree)
         sign = np.r_[1.0, -np.ones(size - 1)]
         mirror = np.outer(sign, sign)
         values = np.empty((degree + 1,) * n + (2, size, size))
@@ -210,8 +185,8 @@ class ChebyshevInertia:
                     f"tol={self.tol:g} (error {history[-1][1]:.2e} at degree {history[-1][0]}); "
                     "use a smaller theta half-width or the direct model"
                 )
-            coef = chebyshev_coefficients(self._grid_values(degree), n)
-            predicted = _series_at(coef, checks, n)
+            coef = chebyshev.coefficients(self._grid_values(degree), n)
+            predicted = chebyshev.evaluate(coef, checks, n)
             error = max(_scaled_error(p, e) for p, e in zip(predicted, exact, strict=True))
             history.append((degree, error))
             LOG.debug("surrogate degree %d: error %.2e", degree, error)
@@ -282,7 +257,7 @@ class ChebyshevInertia:
         total = self._coef[..., 0, :, :] + self._coef[..., 1, :, :]
         series = [self._coef.reshape((degree + 1,) * n + (-1,))]
         for m in range(n):  # derivative series, padded back to the full degree so one basis serves all
-            d = chebyshev.chebder(total, axis=m) / self.half_width
+            d = chebyshev.derivative(total, axis=m) / self.half_width
             pad = [(0, 0)] * d.ndim
             pad[m] = (0, 1)
             series.append(np.pad(d, pad).reshape((degree + 1,) * n + (-1,)))
@@ -325,7 +300,7 @@ class ChebyshevInertia:
         """Batched ``evaluate`` for shapes ``thetas`` of shape ``(samples, n)``; each field gains a leading axis."""
         x = self._check_range(np.asarray(thetas, dtype=float).reshape(-1, self.n))
         size = self.n + 3
-        out = _series_at(self._series, x, self.n).reshape(len(x), -1, size, size)
+        out = chebyshev.evaluate(self._series, x, self.n).reshape(len(x), -1, size, size)
         return GeneralisedMass(out[:, 0], out[:, 1], out[:, 2:])
 
     def hessian(self, theta: np.ndarray) -> np.ndarray:
@@ -340,8 +315,8 @@ class ChebyshevInertia:
         out = np.empty((n, n, size, size))
         for i in range(n):
             for j in range(n):
-                d = chebyshev.chebder(chebyshev.chebder(total, axis=i), axis=j) / self.half_width**2
-                out[i, j] = _series_at(d, x[None, :], n)[0]
+                d = chebyshev.derivative(chebyshev.derivative(total, axis=i), axis=j) / self.half_width**2
+                out[i, j] = chebyshev.evaluate(d, x[None, :], n)[0]
         return out
 
 

@@ -23,12 +23,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.polynomial import chebyshev
 from scipy.linalg import expm
 
+from . import chebyshev
 from .added_mass import Method, added_mass, choose_nodes
 from .defaults import ADDED_MASS_TOL
-from .inertia_model import chebyshev_coefficients, contact_free_half_width, inertia_model
+from .inertia_model import contact_free_half_width, inertia_model
 from .mass_matrix import generalised_parts
 from .params import check_chain, check_stiffness, warn_unvalidated_b
 
@@ -141,7 +141,7 @@ def _directional_fit(b: float, l: float, half: float, direction: np.ndarray, nod
     ``i / degree`` in units of ``1 / FIT_DEGREES[-1]``: the points are nested, so a higher degree
     reuses them.
     """
-    x = np.cos(np.pi * np.arange(degree + 1) / degree)
+    x = chebyshev.points(degree)
     size = len(direction) + 3
     mirror = np.outer(*(2 * [np.r_[1.0, -np.ones(size - 1)]]))
     values = np.empty((degree + 1, size, size))
@@ -155,10 +155,10 @@ def _directional_fit(b: float, l: float, half: float, direction: np.ndarray, nod
         values[degree - i] = mirror * values[i]
     out = []
     for sub in (values[::2], values):  # degree/2 (every other point), then degree
-        coef = chebyshev_coefficients(sub, 1)
-        first = chebyshev.chebval(0.0, chebyshev.chebder(coef, 1)) / half
-        second = chebyshev.chebval(0.0, chebyshev.chebder(coef, 2)) / half**2
-        out.append((chebyshev.chebval(0.0, coef), first, second))
+        coef = chebyshev.coefficients(sub, 1)
+        first = chebyshev.evaluate_1d(chebyshev.derivative(coef, order=1), 0.0) / half
+        second = chebyshev.evaluate_1d(chebyshev.derivative(coef, order=2), 0.0) / half**2
+        out.append((chebyshev.evaluate_1d(coef, 0.0), first, second))
     return out
 
 

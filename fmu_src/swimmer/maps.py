@@ -10,6 +10,9 @@ and the discriminant is ``>= 0``). Each ``A_i`` (``linear.jacobian_parts``) chan
 everywhere, and a grid point costs a few flops. No eigendecomposition per point.
 
 The fluid data per ``b`` (``linear.coast_data``) is cached on disk with the surrogates, one file per ``b``.
+The stable regions are labelled (``stable_regions``, ``region_mode``) and the bluff threshold found
+by bisection (``bluff_threshold``, ``bluff_threshold_of``); the figures are ``plots.plot_map`` and
+``plots.plot_volume``, and the command line's ranges are parsed by ``cli.parse_range``.
 """
 
 from __future__ import annotations
@@ -27,40 +30,13 @@ import numpy as np
 
 from . import cache
 from .defaults import ADDED_MASS_TOL, L
-from .linear import analyse, coast_data, jacobian_parts
+from .linear import CoastData, Stability, analyse, coast_data, jacobian, jacobian_parts
 from .params import check_chain
 
 LOG = logging.getLogger(__name__)
 
 MAX_POINTS = 50_000_000  #: refuse grids larger than this (memory and time)
 CACHE_FORMAT = 3  #: bump when the fluid data's construction changes, to invalidate caches
-
-
-def parse_range(spec: str, name: str) -> np.ndarray:
-    """``"start:stop:step"`` (inclusive of ``stop``) or a single value, as an increasing array.
-
-    Raises ``ValueError`` for an empty, reversed or non-finite range, naming the option.
-    """
-    parts = str(spec).split(":")
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}") from None
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"{name} must be finite, got {spec!r}")
-    if len(values) == 1:
-        return np.array(values)
-    if len(values) != 3:
-        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}")
-    start, stop, step = values
-    if step <= 0:
-        raise ValueError(f"{name}: STEP must be > 0, got {spec!r}")
-    if stop < start:
-        raise ValueError(f"{name}: the range {spec!r} is reversed (STOP < START)")
-    count = int(math.floor((stop - start) / step + 1e-9)) + 1
-    if count > 10_000_000:
-        raise ValueError(f"{name}: the range {spec!r} has {count} values, too many")
-    return start + step * np.arange(count)
 
 
 def _q_from_matrix(A: np.ndarray) -> np.ndarray:
@@ -407,6 +383,16 @@ def stable_regions(ds) -> list[Region]:
     return sorted(regions, key=lambda r: -r.size)
 
 
+def region_mode(ds, region: Region) -> tuple[CoastData, Stability, list[float]]:
+    """The coast's data, its linear analysis (``linear.analyse``, whose ``mode`` is the dominant
+    mode) and the stiffnesses ``k_i`` at a region's representative point ``region.point``."""
+    n = int(ds.attrs["links"]) - 1
+    ks = [v for d, v in region.point.items() if d != "b"]
+    ks = ks * n if ds.attrs.get("cross_section") else ks
+    data = coast_data(region.point["b"], float(ds.attrs["l"]), n + 1, ds.attrs["added_mass"], float(ds.attrs["tol"]))
+    return data, analyse(jacobian(data, ks), data.accuracy), ks
+
+
 def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = L, xtol: float = 1e-4,
                     tol: float = ADDED_MASS_TOL, cross_section: bool = False, method: str = "bie") -> float:
     """The ``b`` in ``[lo, hi]`` above which some ``k`` on the grid ``ks`` is stable, by bisection to ``xtol``.
@@ -429,48 +415,17 @@ def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = L, xt
     return 0.5 * (lo + hi)
 
 
-def plot_map(ds, regions: list[Region], path) -> None:
-    """PNG of a two-dimensional map (``b`` against ``k``): stable grey, as the paper draws it, regions annotated."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    dims = list(ds["stable"].dims)
-    if len(dims) != 2:
-        raise ValueError("plot_map draws two-dimensional maps (two links, or a cross-section)")
-    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.subplots()
-    b, k = ds[dims[0]].values, ds[dims[1]].values
-    ax.pcolormesh(b, k, ds["stable"].values.T.astype(float), cmap="Greys", vmin=0, vmax=1.6, shading="nearest")
-    for r in regions:
-        ax.annotate(f"R{r.label}: {r.mode_type}\nf={r.frequency:.3g}", (r.point["b"], r.point[dims[1]]),
-                    fontsize="x-small", ha="center", color="C3")
-    ax.set_xlabel(r"$b$ (aspect ratio $b/a$)")
-    shared = " ($k_1 = k_2$)" if ds.attrs.get("cross_section") else ""
-    ax.set_ylabel(r"$k$ (nondimensional, $\rho \pi a^2 U^2$)" + shared)
-    ax.set_title(f"{ds.attrs['links']} links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
-    fig.savefig(path, dpi=120)
-    fig.clear()
-
-
-def plot_volume(ds, path, slices: int = 4) -> None:
-    """PNG of a three-link volume: the ``(k1, k2)`` plane at ``slices`` values of ``b`` spread over the grid."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+def bluff_threshold_of(ds, ks: list[np.ndarray], l: float, cross_section: bool = False) -> float | None:
+    """The bluff threshold of a map ``ds`` (``stability_map``'s) by bisection (``bluff_threshold``) between its
+    last ``b >= 1`` column with stable points and the next, when the grid has ``b > 1`` columns with and
+    without stable points; else ``None``."""
     b = ds["b"].values
-    picks = np.unique(np.linspace(0, len(b) - 1, slices).round().astype(int))
-    fig = Figure(figsize=(3.2 * len(picks), 3.4), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = np.atleast_1d(fig.subplots(1, len(picks), sharey=True))
-    k1, k2 = ds["k1"].values, ds["k2"].values
-    for ax, i in zip(axes, picks, strict=True):
-        ax.pcolormesh(k1, k2, ds["stable"].values[i].T.astype(float), cmap="Greys", vmin=0, vmax=1.6,
-                      shading="nearest")
-        ax.set_title(f"b = {b[i]:.3g}", fontsize="small")
-        ax.set_xlabel(r"$k_1$")
-        ax.set_aspect("equal")
-    axes[0].set_ylabel(r"$k_2$")
-    fig.suptitle(f"3 links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
-    fig.savefig(path, dpi=120)
-    fig.clear()
+    any_stable = ds["stable"].values.reshape(len(b), -1).any(axis=1)
+    bluff = b > 1.0
+    if not (any_stable[bluff].any() and (~any_stable[bluff]).any()):
+        return None
+    first = int(np.argmax(bluff & any_stable))
+    if first == 0 or any_stable[first - 1] or b[first - 1] < 1.0:
+        return None
+    return bluff_threshold(ks, float(b[first - 1]), float(b[first]), l, cross_section=cross_section,
+                                method=ds.attrs["added_mass"])

@@ -1,10 +1,12 @@
-"""Figures of a simulated run: path of link 0, angles, and the energy exchange (PNG files).
+"""The package's figures (PNG files): a run's path, angles and energy exchange; a linear mode; a
+stability map.
 
-The ``plot_*`` functions of a run take a ``swimmer.simulate.Trajectory`` and a path (``plot_mode``
-takes a linear mode instead), write one PNG and return the path. Figures are built with
+``plot_trajectory``, ``plot_angles`` and ``plot_energy`` take a ``swimmer.simulate.Trajectory``,
+``plot_mode`` a linear mode, ``plot_map`` and ``plot_volume`` a map dataset of
+``maps.stability_map``; each writes one PNG to the path it is given. Figures are built with
 matplotlib's object-oriented API on an Agg canvas: nothing is registered with ``pyplot``, no
 interactive backend is touched, and each figure is closed (its canvas and artists dropped) as
-soon as it is saved. (The maps' figures are drawn in ``maps.py``, the harness's in its report.)
+soon as it is saved. (The harness draws its own report's figures.)
 
 All quantities are nondimensional: lengths in ``a``, times in ``a / U``, energies in
 ``rho pi a^2 U^2``; angles in radians.
@@ -13,10 +15,14 @@ All quantities are nondimensional: lengths in ``a``, times in ``a / U``, energie
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from .maps import Region
 
 DPI = 120  #: resolution of the PNGs
 TIME_LABEL = r"$t$ (nondimensional, $a/U$)"
@@ -183,3 +189,44 @@ def plot_mode(b: float, l: float, mode: np.ndarray, frequency: float, path, ampl
     ax.legend(loc="best", fontsize="small")
     ax.grid(alpha=0.3)
     return _save(fig, path, title)
+
+
+def plot_map(ds, regions: list[Region], path) -> None:
+    """PNG of a two-dimensional map (``b`` against ``k``): stable grey, as the paper draws it, regions annotated."""
+    dims = list(ds["stable"].dims)
+    if len(dims) != 2:
+        raise ValueError("plot_map draws two-dimensional maps (two links, or a cross-section)")
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    b, k = ds[dims[0]].values, ds[dims[1]].values
+    ax.pcolormesh(b, k, ds["stable"].values.T.astype(float), cmap="Greys", vmin=0, vmax=1.6, shading="nearest")
+    for r in regions:
+        ax.annotate(f"R{r.label}: {r.mode_type}\nf={r.frequency:.3g}", (r.point["b"], r.point[dims[1]]),
+                    fontsize="x-small", ha="center", color="C3")
+    ax.set_xlabel(r"$b$ (aspect ratio $b/a$)")
+    shared = " ($k_1 = k_2$)" if ds.attrs.get("cross_section") else ""
+    ax.set_ylabel(r"$k$ (nondimensional, $\rho \pi a^2 U^2$)" + shared)
+    ax.set_title(f"{ds.attrs['links']} links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
+    fig.savefig(path, dpi=120)
+    fig.clear()
+
+
+def plot_volume(ds, path, slices: int = 4) -> None:
+    """PNG of a three-link volume: the ``(k1, k2)`` plane at ``slices`` values of ``b`` spread over the grid."""
+    b = ds["b"].values
+    picks = np.unique(np.linspace(0, len(b) - 1, slices).round().astype(int))
+    fig = Figure(figsize=(3.2 * len(picks), 3.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(1, len(picks), sharey=True))
+    k1, k2 = ds["k1"].values, ds["k2"].values
+    for ax, i in zip(axes, picks, strict=True):
+        ax.pcolormesh(k1, k2, ds["stable"].values[i].T.astype(float), cmap="Greys", vmin=0, vmax=1.6,
+                      shading="nearest")
+        ax.set_title(f"b = {b[i]:.3g}", fontsize="small")
+        ax.set_xlabel(r"$k_1$")
+        ax.set_aspect("equal")
+    axes[0].set_ylabel(r"$k_2$")
+    fig.suptitle(f"3 links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
+    fig.savefig(path, dpi=120)
+    fig.clear()

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
-from . import interrupts
+from . import interrupts, solver_state
 from .defaults import ATOL_RATIO, DT_OUT, RTOL
 from .dynamics import Swimmer
 from .geometry import ContactError
@@ -289,33 +289,30 @@ class Stepper:
     def _clearance(self, y: np.ndarray) -> float:
         return self.swimmer.clearance(y)[0]
 
-    _SOLVER_FIELDS = ("t", "y", "t_old", "y_old", "f", "h_abs", "h_previous", "K", "nfev", "njev", "nlu", "status")
-
     def snapshot(self) -> dict:
         """The whole integrator state as plain floats and lists (JSON-serialisable, exact on round trip).
 
-        ``restore`` of it continues the trajectory bit for bit, whatever was done in between.
+        ``restore`` of it continues the trajectory bit for bit, whatever was done in between. The
+        solver's part (``solver_state``) records the scipy version and ``rtol``.
         """
-        solver = self._solver
-        fields = {name: _plain(getattr(solver, name)) for name in self._SOLVER_FIELDS}
-        return {"t": self.t, "y": self.y.tolist(), "origin": self._origin.tolist(), "solver": fields,
-                "has_dense": self._dense is not None}
+        return {"t": self.t, "y": self.y.tolist(), "origin": self._origin.tolist(),
+                "solver": solver_state.save(self._solver, self.rtol), "has_dense": self._dense is not None}
 
     def restore(self, snapshot: dict) -> None:
-        """Return to a state taken by ``snapshot`` (of a stepper of the same swimmer and tolerance)."""
+        """Return to a state taken by ``snapshot`` (of a stepper of the same swimmer and tolerance).
+
+        Raises ``ValueError`` (``solver_state.SnapshotMismatch`` among them), changing nothing,
+        for a snapshot of another state length, scipy version or tolerance.
+        """
         n = len(self.y)
         if len(snapshot["y"]) != n:
             raise ValueError(f"the snapshot is of a state of length {len(snapshot['y'])}, this stepper's is {n}")
         solver = self._solver
-        for name, value in snapshot["solver"].items():
-            if name == "K":  # a view into the solver's extended stage array: fill it, do not rebind it
-                solver.K[...] = value
-            else:
-                setattr(solver, name, np.array(value, dtype=float) if isinstance(value, list) else value)
+        solver_state.restore(solver, snapshot["solver"], self.rtol)
         # the last step's interpolant is a function of the restored fields: rebuilding it gives the
         # same polynomial bit for bit (its extra stages are not counted, so nfev stays as saved)
         self._dense = solver.dense_output() if snapshot["has_dense"] else None
-        solver.nfev = snapshot["solver"]["nfev"]
+        solver.nfev = snapshot["solver"]["fields"]["nfev"]
         self.t, self.y, self._origin = float(snapshot["t"]), np.array(snapshot["y"]), np.array(snapshot["origin"])
 
     @property
@@ -376,15 +373,6 @@ class Stepper:
         angles = ", ".join(f"theta{i + 1}={v:.6g}" for i, v in enumerate(theta))
         raise SimulationError(f"links {pair[0]} and {pair[1]} touch at t={t_hit:.10g} ({angles} rad)", t_hit,
                               kind="contact")
-
-
-def _plain(value):
-    """A solver attribute as a JSON-friendly value (arrays as nested lists)."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 def output_times(t_end: float, dt_out: float) -> np.ndarray:

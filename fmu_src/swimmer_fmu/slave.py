@@ -34,7 +34,7 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, 
 from pythonfmu.enums import Fmi2Status  # noqa: E402
 
 import swimmer  # noqa: E402
-from swimmer import defaults  # noqa: E402
+from swimmer import defaults, solver_state  # noqa: E402
 from swimmer.cache import tree_digest  # noqa: E402
 from swimmer.dynamics import Swimmer  # noqa: E402
 from swimmer.geometry import link_poses  # noqa: E402
@@ -47,7 +47,7 @@ from .interface import LOG_CATEGORIES, STEP_SIZE, STOP_TIME  # noqa: E402
 _MAX_AHEAD = 64  #: most communication points whose outputs one batch computes
 
 
-_STATE_FORMAT = 1  #: version of the FMU state's layout (a state of another layout is refused)
+_STATE_FORMAT = 2  #: version of the FMU state's layout (a state of another layout is refused)
 #: default wall-clock limit (s) of one fmi2DoStep (``$SWIMMER_FMU_STEP_SECONDS`` overrides): a step that
 #: uses it, or whose rate after 10 s says it would, ends with fmi2Error naming why it is slow
 #: (``swimmer.simulate.Watchdog``)
@@ -278,6 +278,11 @@ class SwimmerSlave(Fmi2Slave):
         if missing or set(state["parameters"]) != set(self._parameters):
             self._fail("swimmer.usage", f"this FMU state of {name} is incomplete "
                        f"(lacks {sorted(missing) or 'parameters'})", refused=True)
+        if state["stepper"] is not None:
+            snapshot = state["stepper"].get("solver") if isinstance(state["stepper"], dict) else None
+            reason = solver_state.mismatch(snapshot, float(state["parameters"]["rtol"]))
+            if reason:
+                self._fail("swimmer.usage", f"this FMU state of {name} cannot be restored: {reason}", refused=True)
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict) -> bytes:
