@@ -1,10 +1,10 @@
 """Independent references for the added mass of two links: two circles exactly, two ellipses far apart.
 
 The spectral solver (``swimmer.added_mass``, ``bie``) is checked here against solutions of the exterior
-Neumann problem that share none of its code. Units are nondimensional (MODEL.md): lengths in ``a``, masses
+Neumann problem that share none of its code. Units are nondimensional (docs/model.md): lengths in ``a``, masses
 in ``rho pi a^2`` (so ``rho = 1/pi``). ``M_added`` is the package's ``6 x 6`` matrix, ordered
 ``(u_0, v_0, Omega_0, u_1, v_1, Omega_1)``: velocities of the link centres in link 0's frame and rotations
-about the link centres. Link 0's centre is the origin and link 1's is ``c_1 = l (1 + e^{i theta})`` (MODEL.md
+about the link centres. Link 0's centre is the origin and link 1's is ``c_1 = l (1 + e^{i theta})`` (docs/model.md
 section 1, written as a complex number).
 
 1. Two circles (``b = 1``): a multipole (Laurent) series about each centre, with the addition theorem for
@@ -38,7 +38,7 @@ FAR_CASES = [(b, theta) for b in (0.1, 0.5) for theta in (0.0, 0.3)]
 
 
 def centre_1(l, theta):
-    """Centre of link 1 in link 0's frame, as a complex number (MODEL.md section 1)."""
+    """Centre of link 1 in link 0's frame, as a complex number (docs/model.md section 1)."""
     return l * (1.0 + np.exp(1j * theta))
 
 

@@ -93,6 +93,10 @@ fmu, vr = open_fmu(two, "two")
 other, _ = open_fmu(three, "three")
 s3 = other.getFMUstate(); foreign = other.serializeFMUstate(s3)
 state = fmu.getFMUstate(); good = fmu.serializeFMUstate(state)
+header, _, body = bytes(good).partition(b"\n")
+saved = json.loads(body)
+saved["stepper"]["solver"]["scipy"] = "0.1.0"  # as if saved where another scipy is installed
+other_scipy = header + b"\n" + json.dumps(saved).encode()
 done, _ = open_fmu(two, "done")
 done.doStep(0.0, 0.01); done.terminate()
 refusals = {
@@ -104,6 +108,7 @@ refusals = {
     "truncated state": lambda: fmu.deSerializeFMUstate(good[: len(good) // 2]),
     "bytes that are no state": lambda: fmu.deSerializeFMUstate(b"not a state at all"),
     "a Swimmer3 state": lambda: fmu.setFMUstate(fmu.deSerializeFMUstate(foreign)),
+    "a state saved with another scipy": lambda: fmu.setFMUstate(fmu.deSerializeFMUstate(other_scipy)),
     "a pointer that is no state": lambda: fmu.setFMUstate(fmi2FMUstate(12345)),
     "step from the wrong time": lambda: fmu.doStep(7.0, 0.01),
     "unknown log category": lambda: fmu.setDebugLogging(True, ["no.such.category"]),
@@ -137,6 +142,7 @@ SAYS = {
     "truncated state": "the serialized FMU state is corrupt or truncated",
     "bytes that are no state": "these bytes are not a serialized state of a swimmer FMU",
     "a Swimmer3 state": "this FMU state is of Swimmer3, not of Swimmer2",
+    "a state saved with another scipy": "it was saved with scipy 0.1.0, and this is scipy",
     "a pointer that is no state": "FMUstate is not a state of this FMU",
     "step from the wrong time": "fmi2DoStep from t=7.0, but the FMU is at t=",
     "unknown log category": "unknown log category 'no.such.category'",
@@ -146,13 +152,13 @@ SAYS = {
 
 
 def test_refused_calls_say_why_and_leave_the_instance_usable(fmus, tmp_path):
-    """104 refused calls of 13 kinds, each followed by a valid step: every one returns fmi2Error
+    """112 refused calls of 14 kinds, each followed by a valid step: every one returns fmi2Error
     with its reason on stderr, the instance steps on, and the process exits with status 0."""
-    run = run_python(REFUSALS, str(fmus[2]), str(fmus[3]), "104", cwd=tmp_path)
+    run = run_python(REFUSALS, str(fmus[2]), str(fmus[3]), "112", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout.splitlines()[-1])  # (fmpy prints logged errors before)
     assert set(out["statuses"]) == set(SAYS)
     assert all(codes == [3] * 8 for codes in out["statuses"].values()), out["statuses"]  # fmi2Error
     for what, says in SAYS.items():
         assert says in run.stderr, what
-    assert abs(out["t"] - 1.04) < 1e-9 and out["x"] != out["x0"]
+    assert abs(out["t"] - 1.12) < 1e-9 and out["x"] != out["x0"]

@@ -214,7 +214,7 @@ def write_summary(path, summaries: list[RunSummary]) -> None:
 
 
 def cmd_paper_runs(args: argparse.Namespace) -> int:
-    """``swimmer paper-runs``: the six two-link runs of MODEL.md section 6 (every one, even after a stop)."""
+    """``swimmer paper-runs``: the six two-link runs of docs/model.md section 13 (every one, even after a stop)."""
     check_integration(args)
     method = str(Method.parse(args.added_mass))
     out = check_folder("--out", args.out)

@@ -1,4 +1,4 @@
-"""The swimmer's reduced equations of motion, its pose and its conserved quantities (``MODEL.md`` section 4).
+"""The swimmer's reduced equations of motion, its pose and its conserved quantities (``docs/model.md`` 6, 7).
 
 The integrated state is ``y = (u0, v0, Omega0, theta_1..n, thetadot_1..n, x0, y0, beta0)``, of
 length ``2n + 6``: the reduced state ``eta`` (``2n + 3``) followed by the pose of link 0, laid out

@@ -2,7 +2,7 @@
 
 All lengths are in units of the semi-axis ``a`` along each link (so ``a = 1``), angles in
 radians. Everything here is expressed in the frame of link 0 (its centre at the origin, its
-axis along ``b1``) unless said otherwise; see ``MODEL.md`` section 1.
+axis along ``b1``) unless said otherwise; see ``docs/model.md`` section 1.
 
 A chain of ``N = n + 1`` links has shape angles ``theta`` of length ``n``.
 """

@@ -154,7 +154,7 @@ class ChebyshevInertia:
         """``_parts`` on the tensor grid of second-kind Chebyshev points, using the mirror symmetry.
 
         Reflection about ``b1`` maps ``Theta -> -Theta`` and ``M -> S M S`` with
-        ``S = diag(1, -1, .., -1)`` (``MODEL.md`` section 3); grid point ``k`` mirrors to ``degree - k``.
+        ``S = diag(1, -1, .., -1)`` (``docs/model.md`` section 5); grid point ``k`` mirrors to ``degree - k``.
         """
         n, size = self.n, self.n + 3
         x = chebyshev.points(degree)

@@ -1,6 +1,6 @@
 """Linearisation about the coast motion: Jacobian, spectrum, stability verdict, modes, linear reference.
 
-The coast ``eta_e = (1, 0, 0, 0.., 0)`` (``MODEL.md`` section 5) is a relative equilibrium. With
+The coast ``eta_e = (1, 0, 0, 0.., 0)`` (``docs/model.md`` sections 9 and 10) is a relative equilibrium. With
 ``zeta = e1 + dzeta`` and ``Theta = dTheta``, and the mirror symmetry of the straight chain
 (``M(0)`` couples ``u`` to nothing, so ``g = M_uu e1``), the reduced equations linearise to
 

@@ -2,7 +2,7 @@
 
 ``R(Theta)`` maps the reduced velocities ``zeta = (u0, v0, Omega0, thetadot_1 .. thetadot_n)``
 (link 0's body frame) to the stacked link velocities ``xi = (u_j, v_j, Omega_j)_j`` in the same
-frame (``MODEL.md`` section 2). Shapes: ``R`` is ``(3N, n+3)``, ``M`` is ``(n+3, n+3)``,
+frame (``docs/model.md`` section 2). Shapes: ``R`` is ``(3N, n+3)``, ``M`` is ``(n+3, n+3)``,
 derivatives carry a leading axis ``n`` (one per hinge angle). Nondimensional throughout.
 """
 
