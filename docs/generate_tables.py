@@ -1,4 +1,8 @@
-"""Regenerate docs/convergence.md: run `PYTHONPATH=fmu_src python docs/generate_tables.py` (a few minutes)."""
+"""Regenerate docs/convergence.md: run `PYTHONPATH=fmu_src python docs/generate_tables.py` (a few minutes).
+
+The tables are computed here. docs/validation.md and docs/performance.md, which are written from
+the JSON of the harness and of pytest-benchmark, come from the sibling script docs/generate_reports.py.
+"""
 
 from pathlib import Path
 
@@ -6,8 +10,8 @@ import numpy as np
 
 from swimmer.added_mass import Method, added_mass, choose_nodes, scaled_difference
 from swimmer.added_mass.bie import added_mass_bie
+from swimmer.defaults import B_VALIDATED, L
 from swimmer.dynamics import Swimmer
-from swimmer.params import B_VALIDATED
 
 B_VALUES = (B_VALIDATED[0], 0.1, 0.5, 1.0, B_VALIDATED[1])  #: the validated range of b is what these tables cover
 SHAPES = {"two links, theta = 0.3": (0.3,), "three links, theta = (0.3, -0.2)": (0.3, -0.2)}
@@ -34,10 +38,10 @@ def bie_tables() -> list[str]:
         out += [f"### {title}", "", "| b | " + " | ".join(f"Q={q}" for q in NODES) + " | auto Q | auto error |",
                 "|---" * (len(NODES) + 3) + "|"]
         for b in B_VALUES:
-            ref = added_mass_bie(b, 1.1, np.array(theta), 512)
-            errs = [scaled_difference(b, added_mass_bie(b, 1.1, np.array(theta), q), ref) for q in NODES]
-            nodes, _ = choose_nodes(b, 1.1, theta)
-            auto = scaled_difference(b, added_mass(b, 1.1, theta), ref)
+            ref = added_mass_bie(b, L, np.array(theta), 512)
+            errs = [scaled_difference(b, added_mass_bie(b, L, np.array(theta), q), ref) for q in NODES]
+            nodes, _ = choose_nodes(b, L, theta)
+            auto = scaled_difference(b, added_mass(b, L, theta), ref)
             out.append(f"| {b:g} | " + " | ".join(f"{e:.1e}" for e in errs) + f" | {nodes} | {auto:.1e} |")
         out.append("")
     return out

@@ -1,22 +1,88 @@
 """The checks: each turns scenario outcomes into a figure, a threshold and a verdict.
 
-Thresholds (the README explains them):
+This docstring is the one place where the thresholds are explained: what each measures, why it has
+its value, and what that value rests on. The README, ``harness/README.md`` and ``harness.scenarios``
+link here; the runs themselves are described in ``harness.scenarios``; the figures of the last
+validation are in ``docs/validation.md``. A check passes (``pass``) when its figure meets its
+threshold; it fails (``FAIL``) when it does not, or when its run did not complete (the figure is then
+what the run reached, or none); it is ``skip`` when the point does not allow it and ``n/a`` when the
+FMU declares it does not offer what it tests. An FMU passes when every check that ran passed.
 
-- conservation, ``DRIFT = 1e-8`` for every quantity: relative drift of ``E`` against ``|E(0)|``;
-  of ``(px, py)`` against ``|p(0)|``; of ``h`` against ``|p(0)|`` times the body length
-  ``2 (N-1) l + 2``. These runs use rtol = 1e-12. The drift of a correct model is integration
-  error, proportional to rtol: at rtol = 1e-10 it reached 2.9e-8 for thin links (b = 0.01) with a
-  large perturbation, whose small ``|p(0)|`` magnifies the momenta's relative drift, and 5e-10 at
-  1e-12. So 1e-8 at 1e-12 leaves a margin of 20 over the worst case seen, while a model that does
-  not conserve drifts by O(1) and an integrator that ignores rtol (1e-6) by more than 1e-7.
-- linearised reference, ``RATIO = (3.5, 4.5)``: the largest deviation from ``expm(A t)`` over
-  T = 80 must fall by a factor near 4 when ``eps`` halves (error ``O(eps^2)``); a model whose
-  linear dynamics differ has an ``O(eps)`` error, a ratio near 2.
-- symmetry and communication steps, ``SAME = 1e-9`` relative to each variable's scale
-  ``max(1, max |value|)``: the same trajectory, to about ten times the integration tolerance.
-- state: a restored run must repeat every output exactly (bit for bit). Not applicable
-  (status ``n/a``) to an FMU whose model description says it cannot get and set or serialise
-  its state (``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` "false"): conforming, untested.
+``DRIFT = 1e-8``: conservation (checks ``conservation: ..`` of the ``base`` and ``large`` runs, and
+the energy of each ``paper`` run).
+    *Figure*: the largest relative drift over the run (T = 80) of the energy ``E`` against
+    ``|E(0)|``, of the linear momentum ``(px, py)`` against ``|p(0)|``, and of the angular momentum
+    ``h`` against ``|p(0)|`` times the body length ``2 (N-1) l + 2`` (``drifts``, the core's
+    ``swimmer.simulate.drift``; a zero reference leaves that drift absolute). These runs use
+    rtol = 1e-12 (``scenarios.RTOL_CONSERVATION``), so that the figure measures the model's
+    conservation, not the integrator's tolerance.
+    *Why 1e-8*: in a model that conserves exactly, the drift is integration error, proportional to
+    rtol (the core's conservation tests, ``tests/test_dynamics_conservation.py``, show it linear in
+    rtol). The worst case seen at rtol = 1e-10 was 2.9e-8 (thin links, b = 0.01, with the large
+    perturbation: their small ``|p(0)|`` magnifies the momenta's relative drift); at rtol = 1e-12 it
+    was 5e-10. So 1e-8 at rtol = 1e-12 leaves a margin of 20 over the worst case seen.
+    *What it separates*: a model that does not conserve drifts by O(1) (planted faults,
+    ``tests/planted_faults.py``: a flipped sign of the Kirchhoff moment, O(1); a missing
+    ``dM/dTheta`` term, O(1) to O(10)); an integrator that ignores rtol (uses 1e-6) by 1e-7 or
+    more (about 1e-6 for the energy).
+
+``RATIO = (3.5, 4.5)``: the linearised reference (checks ``linearised reference: mode ..``).
+    *Figure*: along each oscillatory eigenvector ``d`` of the linearisation at the coast (the
+    core's exact Jacobian, ``harness.reference``), the FMU is started at ``eta_e + eps d`` for
+    ``eps`` = 2e-3 and 1e-3 (``scenarios.EPSILONS``); the error of a run is the largest deviation,
+    over the state's components and the times up to T = 80, from ``expm(A t) eps d``
+    (``linear_error``). The figure is the ratio of the two errors.
+    *Why this window*: an FMU with the reference's linear dynamics differs from it by the
+    nonlinear terms, ``O(eps^2)``: the error falls by 4 when ``eps`` halves. An FMU whose linear
+    dynamics differ has an ``O(eps)`` error, a ratio near 2 (planted fault: the added mass of
+    isolated ellipses instead of the coupled chain, which still conserves, gives 2.0 for both
+    modes; the flipped Kirchhoff moment gives 1). The window of 0.5 either side of 4 leaves room
+    for the ``O(eps^3)`` term and stays far from 2. Basis: the core's nonlinear runs stay within
+    ``48.5 eps^2`` of ``expm(A t)`` at b = 0.1, k = 0.35, ratio 4.000 per halving
+    (``tests/test_linear_stability.py``), and every mode of Swimmer1/2/3 gives 4.000.
+    At a linearly unstable point there is nothing to compare with: the check is ``skip`` there
+    and runs at the default stable point instead (``validate.DEFAULT_POINTS``).
+
+``SAME = 1e-9``: symmetry and communication steps (checks ``symmetry: ..`` and ``consistency:
+communication steps ..``).
+    *Figure*: the largest difference between two runs, each variable's difference relative to
+    its scale ``max(1, max |value|)`` (``_scaled_difference``): the ``base`` run against the run
+    started from the pose ``(3, -2, 0.7)`` (the same shape and body-frame velocities; the pose
+    moved by that rigid motion), and against the run with communication step 0.037 at the times
+    the two have in common.
+    *Why 1e-9*: the model is invariant under rigid motions, and the FMU's results must not depend
+    on its communication steps (``fmi2DoStep`` advances one trajectory), so the two runs of each
+    pair are one trajectory; 1e-9 is ten times the library's default tolerance, rtol = 1e-10
+    (these runs use 1e-12). Basis: our FMUs give 0 for symmetry (the pose is integrated relative to
+    the start, so the shapes are bit-identical) and about 1e-14 for the steps. A pose that is not
+    moved, or outputs a step late, differ by orders of magnitude more.
+
+``== 0``: the state (checks ``consistency: state saved and restored ..``).
+    *Figure*: the largest difference between the outputs of the ``state`` run (``base`` to
+    T = 50) after t = 30 and those of the same steps repeated from the state saved and serialised
+    at t = 30, deserialised into the same instance and into a new one.
+    *Why exact*: an FMU state that holds the whole integrator state repeats the run bit for bit;
+    any difference means something was not saved. Not applicable (``n/a``) to an FMU whose model
+    description says it cannot get and set or serialise its state (``canGetAndSetFMUstate`` /
+    ``canSerializeFMUstate`` "false"): that conforms to FMI, and goes untested.
+
+``== N (all runs)``: the host process exits cleanly (check ``the host process exits cleanly``).
+    *Figure*: how many of the scenario processes (each a fresh fmpy host) exited with status 0.
+    *Why all*: a process that crashes after its work is done fails any host that checks exit codes
+    (CI jobs, batch tools, the FMI Compliance Checker), so the check does not forgive one crash.
+    Basis: 200 of 200 fresh processes per host exit with status 0 (``tests/soak_exits.py``).
+
+``GROWTH = 2.0``: the nonlinear verdict of the paper's runs (in the note of each ``paper run``
+check; not a pass/fail criterion).
+    *Figure*: ``max |theta1|`` over the second half of the run divided by that over the first half
+    (``bounded``); "bounded" when at most 2, "growing" otherwise; set beside the linear verdict.
+    *Why it only informs*: the paper's perturbation ``theta1 = 0.1`` is not small, and its growth
+    saturates within the first half: the six runs reach 3 to 12 times their start and all stay
+    within 1 % of that over the second half, linearly stable or not (``docs/findings.md``). The
+    check itself passes on its energy drift (``DRIFT``).
+
+The deadline is not a threshold of the model: each scenario's stepping stops after ``--timeout``
+seconds (default 60; a correct run takes 1 to 5 s) and its checks then fail as incomplete.
 """
 
 from __future__ import annotations
@@ -33,9 +99,9 @@ from .fmu_interface import SwimmerFMU
 from .reference import Linearisation
 from .scenarios import EPSILONS, SHIFTED_POSE, Outcome
 
-DRIFT = 1e-8
-RATIO = (3.5, 4.5)
-SAME = 1e-9
+DRIFT = 1e-8  #: conservation: largest relative drift of E, p, h at rtol 1e-12 (module docstring)
+RATIO = (3.5, 4.5)  #: linearised reference: error ratio as eps halves, O(eps^2) (module docstring)
+SAME = 1e-9  #: symmetry and communication steps: scaled difference of two runs (module docstring)
 GROWTH = 2.0  #: "bounded": max |theta1| over the second half at most this times that over the first
 
 
@@ -131,7 +197,7 @@ def symmetry(base: Outcome, shifted: Outcome, fmu: SwimmerFMU) -> list[Check]:
     for outcome in (base, shifted):
         if not outcome.ok:
             return [_incomplete(n, outcome, threshold) for n in names]
-    shape = max(_scaled_difference(base[n], shifted[n]) for n in fmu.state_names[: 2 * fmu.n + 3])
+    shape = max(_scaled_difference(base[n], shifted[n]) for n in fmu.layout.names[fmu.layout.eta])
     x0, y0, beta0 = SHIFTED_POSE
     c, s = math.cos(beta0), math.sin(beta0)
     expected = {"x": x0 + c * base["x"] - s * base["y"], "y": y0 + s * base["x"] + c * base["y"],

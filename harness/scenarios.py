@@ -1,9 +1,11 @@
 """The documented scenarios, and running them: each in a fresh process (``harness.runner``), with
 a timeout, two at a time.
 
-Scenarios (``scenarios_for``; T = 80 and communication step 0.01 unless said). The runs whose
-conservation is checked (``base``, ``large``, ``paper``) use rtol = 1e-12, so that what they
-measure is the model's conservation, not the integrator's error; the others use rtol = 1e-10.
+Scenarios (``scenarios_for``; T = 80 and communication step 0.01 unless said). The thresholds
+their checks apply, and why, are explained once, in ``harness.checks``. ``base``, ``large`` and
+``paper``, whose conservation is checked, use rtol = 1e-12 (``RTOL_CONSERVATION``), and so do
+``symmetry``, ``steps`` and ``state``, which repeat ``base``; the ``linear`` runs use rtol = 1e-10
+(``RTOL``).
 
 - ``base``: the paper's perturbation ``theta1 = 0.1`` (one link: ``v = 0.1``) at the chosen
   ``b, k``; the reference for ``symmetry``, ``steps`` and ``state``.
@@ -41,13 +43,14 @@ from pathlib import Path
 
 import numpy as np
 
+from swimmer.defaults import PAPER_B, PAPER_K
+
 from .fmu_interface import SwimmerFMU
 
-RTOL = 1e-10  #: integrator tolerance of the runs that compare trajectories
-RTOL_CONSERVATION = 1e-12  #: of the runs whose conservation is checked
+RTOL = 1e-10  #: integrator tolerance of the ``linear`` runs (compared with the linearised model)
+RTOL_CONSERVATION = 1e-12  #: of every other run: those whose conservation is checked, and their repeats
 T_END, STEP, ODD_STEP = 80.0, 0.01, 0.037
 EPSILONS = (2e-3, 1e-3)
-PAPER_B, PAPER_K = (0.1, 0.2), (0.2, 0.35, 0.5)
 SHIFTED_POSE = (3.0, -2.0, 0.7)
 STATE_RUN, SAVE_AT = 50.0, 30.0
 
@@ -131,7 +134,7 @@ def perturbations(fmu: SwimmerFMU, contact_angle: float) -> tuple[dict, dict]:
 
 def linear_start(fmu: SwimmerFMU, direction: np.ndarray, eps: float) -> dict:
     """Start values for the coast ``eta_e = (1, 0, ..)`` plus ``eps * direction`` (order of ``state_names``)."""
-    names = fmu.state_names[: 2 * fmu.n + 3]
+    names = fmu.layout.names[fmu.layout.eta]
     values = {f"{name}_start": eps * float(d) for name, d in zip(names, direction, strict=True)}
     values["u_start"] += 1.0
     return values
