@@ -13,7 +13,7 @@ An FMU here is:
   compiled here with the system's C compiler (``$CC``, default ``cc``). They replace pythonfmu's
   own binary (see ``native/bridge.c`` for why);
 - ``documentation/``: ``index.html`` (equations, conventions, variables, what it needs to run), and
-  the reference result of the default experiment, ``reference_result.csv`` and two figures,
+  the reference result of the default experiment, ``reference_result.csv`` and three figures (``reference.py``),
   computed by running the finished FMU with fmpy (``REFERENCE_COMMAND`` reproduces it).
 
 The slave's model description and the reference run happen in fresh processes whose ``sys.path``
