@@ -49,9 +49,10 @@ def core_copy(folder: Path) -> Path:
     return core
 
 
-def broken_core(fault: str, folder: Path) -> Path:
-    """A copy of the core in ``folder/swimmer`` with ``fault`` planted; its path."""
-    relative, old, new = FAULTS[fault]
+def broken_core(fault: str | tuple[str, str, str], folder: Path) -> Path:
+    """A copy of the core in ``folder/swimmer`` with ``fault`` planted; its path. ``fault`` is a name
+    of ``FAULTS`` or a substitution ``(file, old, new)`` of its own (``old`` must occur once)."""
+    relative, old, new = FAULTS[fault] if isinstance(fault, str) else fault
     core = core_copy(folder)
     path = core / relative
     text = path.read_text()

@@ -13,7 +13,7 @@ is done) counts as a failure like any other non-zero exit status. Hosts:
 - ``c``: the C host of the tests (``tests/data/fmi2_host.c``) under ``env -i``, Swimmer1/2/3 in turn.
 
 Prints one line per host (runs, clean exits, the other exit codes) and exits 1 unless every run
-exited with status 0. This is a measurement for the README and the closing notes, not a test: 200
+exited with status 0. This is a measurement for docs/findings.md and the closing notes, not a test: 200
 runs per host take 15 to 25 minutes on 2 cores.
 """
 

@@ -71,6 +71,8 @@ CHAINS = [
     (0.5, (0.3,), 3.4e-3),
     (0.5, (0.3, -0.2), 4.0e-3),
 ]
+#: bound on the relative asymmetry at 512 panels, per chain (measured 7.24e-6, 2.68e-5, 4.27e-5)
+ASYMMETRY = {(0.1, (0.3,)): 7.3e-6, (0.5, (0.3,)): 2.7e-5, (0.5, (0.3, -0.2)): 4.3e-5}
 
 
 @pytest.mark.parametrize(("b", "theta", "bound"), CHAINS)
@@ -92,7 +94,9 @@ def test_chain_is_symmetric_within_discretisation_error(b, theta, bound):
     error = relative_error(matrix, reference(b, theta))
     # measured asymmetry 7.3e-6, 2.7e-5, 4.3e-5: 0.2 % to 1.1 % of the error against the reference
     assert asymmetry <= 5e-5
-    assert asymmetry <= 0.02 * error
+    assert asymmetry <= ASYMMETRY[b, theta]
+    # a fraction of the error, which is itself bounded (else a larger error would allow more asymmetry)
+    assert asymmetry <= 0.02 * error and error <= bound, (asymmetry, error)
     # the symmetric part is positive definite, as the added mass must be
     assert np.linalg.eigvalsh(0.5 * (matrix + matrix.T)).min() > 0.0
 

@@ -1,6 +1,10 @@
-"""The ``swimmer`` command, run in-process through ``swimmer.cli.main`` (its return value is the exit status)."""
+"""The ``swimmer`` command, run in-process through ``swimmer.cli.main`` (its return value is the exit status):
+``simulate``, ``paper-runs``, ``stability`` and ``map``. (The hostile survey of the command line,
+run as a user runs it in fresh processes, is ``test_faults.py``.)"""
 
 import csv
+import json
+import math
 import os
 import re
 import subprocess
@@ -9,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from swimmer import cli
 from swimmer.simulate import SimulationError
@@ -36,8 +41,8 @@ def test_two_links_csv_header_and_initial_row(tmp_path, capsys):
     expected = {"t": 0, "x": 0, "y": 0, "beta": 0, "u": 0.9, "v": 0.02, "Omega": -0.01, "theta1": 0.1,
                 "dtheta1": 0.05, "V": 0.5 * 0.35 * 0.1**2}
     for name, value in expected.items():
-        assert first[name] == pytest.approx(value, abs=1e-15), name
-    assert first["E"] == pytest.approx(first["T_body"] + first["T_fluid"] + first["V"], rel=1e-14)
+        assert first[name] == pytest.approx(value, rel=0, abs=1e-15), name
+    assert first["E"] == pytest.approx(first["T_body"] + first["T_fluid"] + first["V"], rel=1e-14, abs=0)
     assert data[-1, 0] == 2.0 and len(data) == 201
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 1 and SUMMARY.match(lines[0]) and lines[0].startswith("b=0.1 k=0.35: t=2 ")
@@ -153,3 +158,74 @@ def test_module_help_in_subprocess():
                             text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert "simulate" in result.stdout and "paper-runs" in result.stdout
+
+
+# -- swimmer stability -------------------------------------------------------------------------
+
+
+def test_stability_command_json(capsys):
+    assert cli.main(["stability", "--links", "2", "--b", "0.1", "--k", "0.35", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["stable"] is True and report["tolerance"] > 0
+    assert len(report["eigenvalues"]) == 5 and all(len(z) == 2 for z in report["eigenvalues"])
+    mode = report["dominant_mode"]
+    assert math.isclose(mode["frequency"], 0.135307716, rel_tol=1e-8, abs_tol=0)
+    assert len(mode["real"]) == len(mode["imag"]) == 5
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--links", "0", "--b", "0.1"], "number of links"),
+    (["--links", "2", "--b", "0.1"], "needs exactly 1 value"),
+    (["--links", "2", "--b", "0.1", "--k", "-1"], "k1"),
+    (["--links", "2", "--b", "0.1", "--k", "0.3", "--added-mass", "nope"], "allowed"),
+])
+def test_stability_command_bad_input(argv, message, capsys):
+    assert cli.main(["stability", *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_stability_command_draws_the_mode(tmp_path, capsys):
+    path = tmp_path / "mode.png"
+    assert cli.main(["stability", "--links", "3", "--b", "0.3", "--k", "0.5", "0.5", "--plot", str(path)]) == 0
+    assert path.stat().st_size > 5000 and "dominant mode" in capsys.readouterr().out
+
+
+# -- swimmer map -------------------------------------------------------------------------------
+
+
+def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
+    out = tmp_path / "map.nc"
+    assert cli.main(["map", "--links", "2", "--b", "0.05:0.5:0.05", "--k", "0:1:0.01", "--out", str(out),
+                     "--no-progress"]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert set(ds.data_vars) == {"stable", "max_real"} and list(ds.stable.dims) == ["b", "k"]
+    assert ds.stable.shape == (10, 101) and "regions" in ds.attrs
+    assert out.with_suffix(".png").stat().st_size > 5000
+    assert (tmp_path / "map_R1_mode.png").stat().st_size > 5000
+    assert "stable region" in capsys.readouterr().out
+
+
+def test_map_command_draws_a_three_link_volume(tmp_path, capsys):
+    out = tmp_path / "vol.nc"
+    assert cli.main(["map", "--links", "3", "--b", "0.1:0.4:0.1", "--k", "0:2:0.05", "--out", str(out),
+                     "--no-progress", "--workers", "1"]) == 0
+    assert xr.open_dataset(out, engine="scipy").stable.dims == ("b", "k1", "k2")
+    assert out.with_suffix(".png").stat().st_size > 5000
+
+
+def test_map_command_takes_the_panel_method(tmp_path, capsys):
+    out = tmp_path / "panels.nc"
+    assert cli.main(["map", "--links", "2", "--b", "0.1:0.2:0.1", "--k", "0:1:0.01", "--added-mass", "panels:64",
+                     "--out", str(out), "--no-progress", "--workers", "1"]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds.attrs["added_mass"] == "panels:64" and ds.stable.values.any()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--links", "4", "--b", "0.1", "--k", "0:1:0.1"], "2 or 3"),
+    (["--links", "2", "--b", "0.5:0.1:0.1", "--k", "0:1:0.1"], "reversed"),
+    (["--links", "2", "--b", "0.1", "--k", "0:1:0.1", "--cross-section"], "needs --links 3"),
+])
+def test_map_command_bad_input(argv, message, tmp_path, capsys):
+    assert cli.main(["map", *argv, "--out", str(tmp_path / "m.nc"), "--no-progress"]) == 2
+    assert message in capsys.readouterr().err

@@ -2,19 +2,24 @@
 
 Conservation runs use rtol = 1e-12 (atol = 1e-14): the drift is integrator error and scales
 linearly with rtol (at the default 1e-10 the worst paper run drifts E 5e-10, p 9e-10, h 2.7e-9).
+Every conservation test also requires the state to move by a stated amount: a trajectory frozen
+at its start would conserve everything.
 """
 
 import math
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from swimmer import geometry
+from swimmer.defaults import PAPER_B, PAPER_K
 from swimmer.dynamics import Swimmer
+from swimmer.inertia_model import HybridInertia
 from swimmer.simulate import SimulationError, Stepper, simulate
 
 RTOL = 1e-12
-PAPER_RUNS = [(b, k) for b in (0.1, 0.2) for k in (0.2, 0.35, 0.5)]
+PAPER_RUNS = [(b, k) for b in PAPER_B for k in PAPER_K]
 
 
 def body_length(swimmer):
@@ -38,8 +43,12 @@ def test_rigid_ellipse_matches_closed_form(b):
     v = [stepper.advance(t)[1] for t in (t_mid - tau, t_mid, t_mid + tau)]
     ratio = (v[0] + v[2]) / (2 * v[1])
     measured = (math.acosh(ratio) / tau) ** 2 if lam2 > 0 else -((math.acos(ratio) / tau) ** 2)
-    assert measured == pytest.approx(lam2, rel=1e-6)
+    assert measured == pytest.approx(lam2, rel=1e-6, abs=0)  # measured 1.1e-9 to 9.4e-8 relative
     assert (lam2 > 0) == (b < 1)  # unstable for every b < 1, stable for b > 1
+    # ... and the run shows it, whatever the formula says: from v(0) = 1e-6 (v'(0) = 0), v grows as
+    # cosh(3) at t_mid = 3 / rate for b < 1 and has come back to -v(0) after half a period for b > 1
+    # (measured within 1.0e-8 and 5.7e-9 relative of it)
+    assert v[1] / 1e-6 == pytest.approx(math.cosh(3.0) if b < 1 else -1.0, rel=1e-6, abs=0), v
 
 
 @pytest.mark.parametrize("b, k", PAPER_RUNS)
@@ -50,6 +59,9 @@ def test_paper_runs_conserve_energy_and_momenta(b, k):
     assert drift["E"] <= 1e-9 and drift["p"] <= 1e-9 and drift["h"] <= 1e-9, drift
     # the energy really is exchanged between the parts (the paper's figure), not trivially constant
     assert np.ptp(run.conserved.V) > 1e-4 and np.ptp(run.conserved.T_fluid) > 1e-4
+    # and the state moves: theta1 sweeps at least 0.5 rad (measured 0.57 to 2.50), x travels more than 30
+    # (measured 34.8 to 52.7)
+    assert np.ptp(run.y[:, 3]) >= 0.5 and run.t[-1] == 80.0 and run.y[-1, -3] > 30, (np.ptp(run.y[:, 3]), run.y[-1])
 
 
 @pytest.mark.parametrize(
@@ -61,6 +73,10 @@ def test_thin_bluff_and_three_link_runs_conserve(b, k, theta, half_width):
     run = simulate(swimmer, swimmer.state(theta=theta, dtheta=[0.05] * len(k)), 40.0, dt_out=0.1, rtol=RTOL)
     drift = run.drift(body_length(swimmer))
     assert max(drift.values()) <= 1e-9, drift
+    # the state moves: each hinge sweeps at least 0.1 rad, energy is exchanged (measured: theta
+    # 0.24 to 1.40 rad, V 3.6e-3 to 0.13)
+    assert run.t[-1] == 40.0 and np.all(np.ptp(run.y[:, 3 : 3 + len(k)], axis=0) >= 0.1), np.ptp(run.y, axis=0)
+    assert np.ptp(run.conserved.V) >= 1e-3, np.ptp(run.conserved.V)
 
 
 def test_translated_and_rotated_start_moves_the_trajectory_rigidly():
@@ -70,6 +86,14 @@ def test_translated_and_rotated_start_moves_the_trajectory_rigidly():
     moved = simulate(swimmer, swimmer.state(theta=[0.1], dtheta=[0.02], pose=(x0, y0, beta0)), 20.0, dt_out=0.5)
     n = swimmer.n
     assert np.array_equal(moved.y[:, : 2 * n + 3], base.y[:, : 2 * n + 3])  # eta(t) not changed at all
+    # (that holds by construction: the stepper integrates the pose relative to the start.) The run
+    # must move (theta sweeps 0.77 rad, x 12.4), and match an integration of the plain equations
+    # from the moved start with the absolute pose (scipy's DOP853 at rtol 1e-12): measured 1.3e-10
+    # for eta, 4.4e-11 for the pose (the moved run's own error at rtol 1e-10)
+    assert np.ptp(moved.y[:, 3]) > 0.5 and np.ptp(moved.y[:, -3]) > 10
+    plain = solve_ivp(swimmer.rhs, (0.0, 20.0), moved.y[0], method="DOP853", t_eval=moved.t, rtol=1e-12,
+                      atol=1e-14).y.T
+    assert np.max(np.abs(moved.y - plain)) < 1e-9, np.max(np.abs(moved.y - plain), axis=0)
     c, s = math.cos(beta0), math.sin(beta0)
     bx, by = base.y[:, -3], base.y[:, -2]
     assert np.max(np.abs(moved.y[:, -3] - (x0 + c * bx - s * by))) < 1e-13
@@ -77,7 +101,8 @@ def test_translated_and_rotated_start_moves_the_trajectory_rigidly():
     assert np.max(np.abs(moved.y[:, -1] - (base.y[:, -1] + beta0))) < 1e-13
     # the conserved quantities transform as they must: E unchanged, p rotated
     assert np.allclose(moved.conserved.E, base.conserved.E, rtol=1e-14, atol=0)
-    assert np.allclose(moved.conserved.px, c * base.conserved.px - s * base.conserved.py, atol=1e-13)
+    assert np.allclose(moved.conserved.px, c * base.conserved.px - s * base.conserved.py, rtol=0, atol=1e-13)
+    assert np.allclose(moved.conserved.py, s * base.conserved.px + c * base.conserved.py, rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize("b, k, t_end", [(0.1, [0.35], 20.0), (0.3, [0.2, 0.5], 5.0)])
@@ -85,7 +110,11 @@ def test_time_reversibility(b, k, t_end):
     swimmer = Swimmer(b, k, half_width=0.8 if len(k) > 1 else None)
     n = swimmer.n
     start = swimmer.state(theta=[0.1] * n, dtheta=[0.03] * n, v=0.02, omega=-0.01, pose=(0.5, 0.2, 0.3))
+    assert isinstance(swimmer.model, HybridInertia)  # the surrogate, with direct solves outside its box
+    direct_calls = swimmer.model.direct_calls  # (the model is shared, lru_cache: count this run's calls)
     forward = Stepper(swimmer, start, RTOL).advance(t_end)
+    # the run moves: the shape by at least 0.1 (measured 0.21 and 0.86), the body by at least 1 (13.2, 4.6)
+    assert np.max(np.abs(forward - start)[3 : 3 + 2 * n]) >= 0.1 and np.max(np.abs(forward - start)[-3:]) >= 1
     flipped = forward.copy()
     flipped[:3] *= -1
     flipped[3 + n : 3 + 2 * n] *= -1
@@ -93,7 +122,7 @@ def test_time_reversibility(b, k, t_end):
     back[:3] *= -1
     back[3 + n : 3 + 2 * n] *= -1
     assert np.max(np.abs(back - start)) < 1e-9
-    assert getattr(swimmer.model, "direct_calls", 0) == 0  # stayed on the surrogate (fast)
+    assert swimmer.model.direct_calls == direct_calls  # stayed on the surrogate (fast)
 
 
 def test_contact_stops_the_run_and_keeps_what_was_computed():
@@ -106,6 +135,7 @@ def test_contact_stops_the_run_and_keeps_what_was_computed():
     run = err.trajectory
     assert 0 < err.time < 5.0 and run.t[-1] == err.time
     assert swimmer.contact.angle - abs(run.y[-1, 3]) < 0.03  # stopped at contact, within a step
+    assert run.y[-1, 3] - run.y[0, 3] > 0.08  # so the hinge closed from 2.6 towards 2.712 (it moved)
     assert run.drift(body_length(swimmer))["E"] < 1e-8
 
 

@@ -26,6 +26,11 @@ from swimmer_fmu import interface
 from swimmer_fmu.build import build_fmu
 
 CORE_COLUMNS = ["x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "V", "px", "py", "h"]
+#: the FMU's energies and momenta against the core's: the same expressions evaluated one state at a
+#: time instead of in batches, so equal to rounding (README, The FMUs: Stepping). Measured over the runs below:
+#: at most 5.0e-16 for E, T_body, T_fluid, V, px, py (sizes up to 0.7); 1.07e-14 for h, which adds
+#: x py - y px with |x| up to 38
+CONSERVED_BOUND = {"E": 2e-15, "T_body": 2e-15, "T_fluid": 2e-15, "V": 2e-15, "px": 2e-15, "py": 2e-15, "h": 4e-14}
 
 
 def model_description(path) -> ET.Element:
@@ -41,6 +46,17 @@ def core_columns(n_links: int) -> list[str]:
 
 def max_difference(result: dict, columns: dict, names) -> float:
     return max(float(np.max(np.abs(np.array(result["values"][c]) - columns[c]))) for c in names)
+
+
+def assert_agrees_with_the_core(result: dict, columns: dict, names) -> None:
+    """The pose, velocities and shape equal the core's to the last bit (README); the energies and
+    momenta are within ``CONSERVED_BOUND``."""
+    for c in names:
+        fmu = np.array(result["values"][c])
+        if c in CONSERVED_BOUND:
+            assert np.max(np.abs(fmu - columns[c])) <= CONSERVED_BOUND[c], (c, np.max(np.abs(fmu - columns[c])))
+        else:
+            assert np.array_equal(fmu, columns[c]), (c, np.max(np.abs(fmu - columns[c])))
 
 
 # -- the model description ---------------------------------------------------------------------
@@ -142,6 +158,7 @@ def test_swimmer2_agrees_with_the_core_over_the_default_experiment(fmus, tmp_pat
     run = simulate(swimmer, swimmer.state(theta=[0.1]), 80.0, 0.01, 1e-10)
     assert np.array_equal(result["time"], run.t)
     assert max_difference(result, run.columns(), core_columns(2)) <= 1e-9
+    assert_agrees_with_the_core(result, run.columns(), core_columns(2))
     assert any("physics core swimmer" in message and "/resources/swimmer" in message
                for _, category, message in result["log"] if category == "swimmer.info")
 
@@ -162,20 +179,28 @@ def test_swimmer1_and_swimmer3_agree_with_the_core(fmus, tmp_path, n_links, star
                        v=start.get("v_start", 0.0), omega=start.get("Omega_start", 0.0),
                        pose=(0.0, 0.0, start.get("beta_start", 0.0)))
     run = simulate(swimmer, y0, 10.0, 0.01, 1e-10)
+    assert np.array_equal(result["time"], run.t)
     assert max_difference(result, run.columns(), core_columns(n_links)) <= 1e-9
+    assert_agrees_with_the_core(result, run.columns(), core_columns(n_links))
 
 
 def test_link_outputs_draw_the_chain(fmus, tmp_path):
     """Neighbouring centres are 2 l apart through the hinge; the angles add up the hinge angles."""
     result, _ = run_scenario({"fmu": fmus[3], "stop_time": 2, "start_values": {"theta2_start": 0.2}}, tmp_path)
     v = {name: np.array(values) for name, values in result["values"].items()}
-    assert np.allclose(v["link0_x"], v["x"], atol=0) and np.allclose(v["link0_angle"], v["beta"], atol=0)
+    assert np.array_equal(v["link0_x"], v["x"]) and np.array_equal(v["link0_y"], v["y"])
+    assert np.array_equal(v["link0_angle"], v["beta"])
+    # to rounding, absolute (measured: angles 5.6e-17, positions 4.4e-16 with |x| up to 6.2); no
+    # relative tolerance, under which an error of 1e-6 in a position would pass
     for j in (1, 2):
-        assert np.allclose(v[f"link{j}_angle"] - v[f"link{j - 1}_angle"], v[f"theta{j}"], atol=1e-14)
+        assert np.allclose(v[f"link{j}_angle"] - v[f"link{j - 1}_angle"], v[f"theta{j}"], rtol=0, atol=1e-15)
         hinge_x = v[f"link{j - 1}_x"] + 1.1 * np.cos(v[f"link{j - 1}_angle"])
         hinge_y = v[f"link{j - 1}_y"] + 1.1 * np.sin(v[f"link{j - 1}_angle"])
-        assert np.allclose(v[f"link{j}_x"] - hinge_x, 1.1 * np.cos(v[f"link{j}_angle"]), atol=1e-13)
-        assert np.allclose(v[f"link{j}_y"] - hinge_y, 1.1 * np.sin(v[f"link{j}_angle"]), atol=1e-13)
+        assert np.allclose(v[f"link{j}_x"] - hinge_x, 1.1 * np.cos(v[f"link{j}_angle"]), rtol=0, atol=4e-15)
+        assert np.allclose(v[f"link{j}_y"] - hinge_y, 1.1 * np.sin(v[f"link{j}_angle"]), rtol=0, atol=4e-15)
+    # and the chain moves (a frozen one draws correctly too): link 2 turns by more than 0.1 rad, and so
+    # does the hinge angle theta2 (measured 0.33 and 0.26)
+    assert np.ptp(v["link2_angle"]) > 0.1 and np.ptp(v["theta2"]) > 0.1, (np.ptp(v["link2_angle"]), np.ptp(v["theta2"]))
 
 
 def test_variable_communication_steps_continue_one_trajectory(fmus, tmp_path):
@@ -188,7 +213,10 @@ def test_variable_communication_steps_continue_one_trajectory(fmus, tmp_path):
     theta = np.array(result["values"]["theta1"])
     assert np.max(np.abs(theta - states[:, 3])) <= 1e-9
     assert np.max(np.abs(np.array(result["values"]["x"]) - states[:, -3])) <= 1e-9
-    assert np.diff(times).min() > 0.009 and np.isclose(np.diff(times).max(), 0.037)
+    assert np.array_equal(theta, states[:, 3])  # to the last bit (README)
+    assert np.array_equal(result["values"]["x"], states[:, -3])
+    # (the differences of communication points near t = 20 carry its rounding, ulp(20) = 3.6e-15)
+    assert np.diff(times).min() > 0.009 and np.isclose(np.diff(times).max(), 0.037, rtol=0, atol=1e-14)
 
 
 # -- state, reset, re-instantiation ------------------------------------------------------------
@@ -308,7 +336,7 @@ def test_fmpy_simulate_ends_its_result_at_contact(fmus, tmp_path):
     assert "Traceback" not in run.stderr and "warning [swimmer.contact]" in run.stderr
     data = np.genfromtxt(csv_path, delimiter=",", names=True)
     touched = float(re.search(r"the outputs are at t=([0-9.e+-]+)\)", run.stderr).group(1))
-    assert 0 < touched < 5 and data["time"][-1] == pytest.approx(touched, abs=1e-9)
+    assert 0 < touched < 5 and data["time"][-1] == pytest.approx(touched, rel=0, abs=1e-9)
     assert np.all(np.diff(data["time"]) > 0)
 
 
@@ -363,6 +391,7 @@ def test_after_errors_the_instance_can_be_reset_or_restored(fmus, tmp_path):
     swimmer = Swimmer(0.1, [0.35])
     expected = Stepper(swimmer, swimmer.state(theta=[0.1]), 1e-10).advance(1.0)[3]
     assert abs(out["theta1"] - expected) <= 1e-12
+    assert out["theta1"] == expected  # to the last bit (README)
 
 
 # -- several FMUs in one process, other importers ----------------------------------------------
@@ -430,6 +459,7 @@ def test_libcosimpy_runs_the_same_fmu_with_the_same_results(fmus, tmp_path):
                               "outputs": names}, tmp_path)
     for name in names:
         assert abs(out["values"][name] - result["values"][name][-1]) <= 1e-12, name
+        assert out["values"][name] == result["values"][name][-1], name  # bit for bit: the same FMU and steps
 
 
 def test_fmpy_command_line_simulates_the_fmu(fmus, tmp_path):

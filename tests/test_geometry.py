@@ -22,7 +22,7 @@ from swimmer.geometry import (
 def test_two_link_centre_matches_paper():
     theta, l = 0.7, 1.1
     r = centres(np.array([theta]), l)
-    assert np.allclose(r[1], [l * (1 + math.cos(theta)), l * math.sin(theta)], atol=1e-15)
+    assert np.allclose(r[1], [l * (1 + math.cos(theta)), l * math.sin(theta)], rtol=0, atol=1e-15)  # size <= 2
 
 
 @pytest.mark.parametrize("theta", [[0.3], [0.3, -0.5], [0.2, 0.4, -0.1]])

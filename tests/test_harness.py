@@ -14,6 +14,9 @@ from planted_faults import ARM_CRASH, CAUGHT_BY, FAULTS, broken_core, core_copy
 from swimmer_fmu.build import build_fmu
 
 HARNESS = [sys.executable, "-m", "harness.cli", "validate"]
+#: ``--timeout`` of the planted-fault runs: it bounds the runs a fault makes slow, and an unfinished
+#: run fails a check, so the correct FMU must pass under it (``test_the_correct_fmu_passes_...``)
+PLANTED_TIMEOUT = "5"
 
 
 def harness(*args, cwd, timeout=900, env=None) -> subprocess.CompletedProcess:
@@ -56,13 +59,29 @@ def test_harness_catches_a_planted_fault(tmp_path, fault):
     """An FMU built from a broken copy of the core fails, and the expected check is among the
     failures. The short timeout only bounds the time of runs that the fault makes slow."""
     fmu = build_fmu(2, tmp_path / "dist", core=broken_core(fault, tmp_path / "variant"), reference=False)
-    run = harness(fmu, "--json", tmp_path / "report.json", "--timeout", "5", "--quiet", cwd=_clean(tmp_path),
-                  env=ARM_CRASH)
+    run = harness(fmu, "--json", tmp_path / "report.json", "--timeout", PLANTED_TIMEOUT, "--quiet",
+                  cwd=_clean(tmp_path), env=ARM_CRASH)
     assert run.returncode == 1, run.stdout + run.stderr
     report = json.loads((tmp_path / "report.json").read_text())["fmus"][0]
     failed = [c["check"] for c in report["checks"] if c["passed"] is False]
     assert any(name.startswith(CAUGHT_BY[fault]) for name in failed), failed
     assert "Swimmer2: FAIL" in run.stdout
+
+
+def test_the_correct_fmu_passes_under_the_planted_faults_timeout(tmp_path):
+    """The control of ``test_harness_catches_a_planted_fault``: an FMU built the same way from an
+    intact copy of the core, validated with the same options and environment, passes every check.
+    Otherwise a harness too slow for the short timeout would count as catching every fault."""
+    fmu = build_fmu(2, tmp_path / "dist", core=core_copy(tmp_path / "variant"), reference=False)
+    run = harness(fmu, "--json", tmp_path / "report.json", "--timeout", PLANTED_TIMEOUT, "--quiet",
+                  cwd=_clean(tmp_path), env=ARM_CRASH)
+    assert run.returncode == 0, run.stdout + run.stderr
+    report = json.loads((tmp_path / "report.json").read_text())["fmus"][0]
+    assert report["passed"] is True, [(c["check"], c["note"]) for c in report["checks"] if c["passed"] is False]
+    assert all(c["status"] == "pass" for c in report["checks"]), report["checks"]
+    # every check that catches a planted fault ran, and passed
+    assert all(any(c["check"].startswith(prefix) for c in report["checks"]) for prefix in CAUGHT_BY.values())
+    assert "Swimmer2: PASS" in run.stdout
 
 
 def _assert_clear_failure(run: subprocess.CompletedProcess, *phrases: str) -> None:
@@ -117,11 +136,7 @@ def _clean(tmp_path) -> Path:
 
 
 def _variant(tmp_path, file: str, old: str, new: str) -> Path:
-    core = core_copy(tmp_path / "variant")
-    path = core / file
-    text = path.read_text()
-    assert text.count(old) == 1
-    path.write_text(text.replace(old, new))
+    core = broken_core((file, old, new), tmp_path / "variant")
     return build_fmu(2, tmp_path / "dist", core=core, reference=False)
 
 

@@ -1,12 +1,9 @@
-"""Linearisation about the coast: Jacobian, closed form, spectrum structure, verdicts, linear reference."""
-
-import json
-import math
+"""Linearisation about the coast: Jacobian, closed form, spectrum structure, verdicts, linear reference.
+(The ``swimmer stability`` command is tested in ``test_cli.py``.)"""
 
 import numpy as np
 import pytest
 
-from swimmer import cli
 from swimmer.dynamics import Swimmer
 from swimmer.linear import analyse, coast_data, jacobian, jacobian_parts, linear_reference
 from swimmer.simulate import simulate
@@ -36,7 +33,7 @@ def test_rigid_ellipse_spectrum_matches_closed_form(b):
     lam2 = (m + b * b) * (1 - b * b) / ((m + 1) * (J + (1 - b * b) ** 2 / 8))
     eig = analyse(jacobian(coast_data(b, 1.1, 1), [])).eigenvalues
     nonzero = eig[np.abs(eig) > 1e-12]
-    assert np.allclose(nonzero**2, lam2, rtol=1e-12)
+    assert np.allclose(nonzero**2, lam2, rtol=1e-12, atol=0)  # measured 2.9e-15 relative; |lam2| >= 0.36
     assert analyse(jacobian(coast_data(b, 1.1, 1), [])).stable == (b > 1)
 
 
@@ -64,14 +61,21 @@ def test_verdicts(b, k, stable):
     assert result.stable == stable
     margin = abs(result.max_real) if not stable else result.tolerance
     assert margin > 10 * result.tolerance or stable  # unstable points are far from the tolerance
+    # and stable ones far inside it: the verdict does not hinge on the tolerance either way (measured:
+    # stable |Re lambda| <= 8.2e-15 against tolerances >= 5.9e-7; unstable >= 1.9e5 tolerances)
+    largest_real = float(np.max(np.abs(result.eigenvalues.real)))
+    if stable:
+        assert largest_real < result.tolerance / 10, (largest_real, result.tolerance)
+    else:
+        assert largest_real > 10 * result.tolerance, (largest_real, result.tolerance)
 
 
 def test_dominant_mode_is_normalised_and_is_an_eigenvector():
     A = jacobian(coast_data(0.1, 1.1, 2), [0.35])
     result = analyse(A)
-    assert result.frequency == pytest.approx(0.135307716, rel=1e-8)
+    assert result.frequency == pytest.approx(0.135307716, rel=1e-8, abs=0)  # measured 5.7e-10 relative
     largest = result.mode[np.argmax(np.abs(result.mode))]
-    assert largest.real == pytest.approx(1.0) and abs(largest.imag) < 1e-15
+    assert largest.real == pytest.approx(1.0, rel=0, abs=1e-15) and abs(largest.imag) < 1e-15  # measured 1 - 1.1e-16
     assert np.max(np.abs(A @ result.mode - 1j * result.frequency * result.mode)) < 1e-12
 
 
@@ -95,30 +99,3 @@ def test_nonlinear_runs_approach_the_linear_reference_quadratically():
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     assert np.all(np.abs(ratios - 4.0) < 0.4), (errors, ratios)
     assert errors[-1] < 60 * (5e-4) ** 2  # measured C = 48.5: the slow mode responds strongly
-
-
-def test_stability_command_json(capsys):
-    assert cli.main(["stability", "--links", "2", "--b", "0.1", "--k", "0.35", "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
-    assert report["stable"] is True and report["tolerance"] > 0
-    assert len(report["eigenvalues"]) == 5 and all(len(z) == 2 for z in report["eigenvalues"])
-    mode = report["dominant_mode"]
-    assert math.isclose(mode["frequency"], 0.135307716, rel_tol=1e-8)
-    assert len(mode["real"]) == len(mode["imag"]) == 5
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["--links", "0", "--b", "0.1"], "number of links"),
-    (["--links", "2", "--b", "0.1"], "needs exactly 1 value"),
-    (["--links", "2", "--b", "0.1", "--k", "-1"], "k1"),
-    (["--links", "2", "--b", "0.1", "--k", "0.3", "--added-mass", "nope"], "allowed"),
-])
-def test_stability_command_bad_input(argv, message, capsys):
-    assert cli.main(["stability", *argv]) == 2
-    assert message in capsys.readouterr().err
-
-
-def test_stability_command_draws_the_mode(tmp_path, capsys):
-    path = tmp_path / "mode.png"
-    assert cli.main(["stability", "--links", "3", "--b", "0.3", "--k", "0.5", "0.5", "--plot", str(path)]) == 0
-    assert path.stat().st_size > 5000 and "dominant mode" in capsys.readouterr().out

@@ -1,16 +1,15 @@
-"""Stability maps: polynomial verdict against eigenvalues, regions, boundaries, bluff threshold, command."""
+"""Stability maps: polynomial verdict against eigenvalues, regions, boundaries, bluff threshold.
+(The ``swimmer map`` command is tested in ``test_cli.py``.)"""
 
 import numpy as np
 import pytest
-import xarray as xr
 
-from swimmer import cli
+from swimmer.cli import parse_range
 from swimmer.linear import analyse, coast_data, jacobian
 from swimmer.maps import (
     bluff_threshold,
     boundaries,
     fluid_table,
-    parse_range,
     q_coefficients,
     stability_map,
     stable_from_q,
@@ -40,7 +39,7 @@ def test_polynomial_verdict_agrees_with_eigenvalues_away_from_boundaries(two_lin
             if result.stable:
                 assert max_real < 1e-6, (b, k, max_real)
             else:
-                assert max_real == pytest.approx(result.max_real, rel=1e-8), (b, k)
+                assert max_real == pytest.approx(result.max_real, rel=1e-8, abs=0), (b, k)  # measured <= 1.8e-10
             checked += 1
     assert checked > 0.99 * B_COARSE.size * K_COARSE.size
 
@@ -95,7 +94,10 @@ def test_regions_of_the_two_link_map(two_link_map):
     regions = stable_regions(two_link_map)
     assert len(regions) == 1
     r = regions[0]
-    assert r.extent["b"][0] == pytest.approx(0.01) and 0.6 < r.extent["b"][1] < 0.75
+    # exactly the grid points (b step 0.03, k step 0.005) inside the tongue of docs/findings.md, b from 0.01 to 0.71
+    # and k in [0.076, 0.429]: b from the grid's first point to 0.70, k from 0.08 to 0.425 (measured)
+    assert r.extent["b"] == pytest.approx((0.01, 0.70), rel=0, abs=1e-12)
+    assert r.extent["k"] == pytest.approx((0.08, 0.425), rel=0, abs=1e-12)
     assert r.mode_type == "bending" and r.frequency > 0
 
 
@@ -107,7 +109,7 @@ def test_bluff_threshold():
         return stable_from_q(q_coefficients(fluid_table(np.array([b]), 1.1, 2).corners[0], [k])).any()
 
     assert not any_stable(b_star - 1e-4) and any_stable(b_star + 1e-4)
-    assert 1.6 < b_star < 1.7
+    assert b_star == pytest.approx(1.66372, rel=0, abs=1e-4)  # bisection to 1e-4 (docs/findings.md); measured 1.6637268
 
 
 @pytest.mark.parametrize("spec, message", [("1:0:0.1", "reversed"), ("0:1:0", "STEP must be > 0"),
@@ -123,48 +125,11 @@ def test_too_large_a_grid_is_refused_before_any_work():
         stability_map(parse_range("0.01:1:0.0001", "b"), [parse_range("0:2:0.0001", "k")])
 
 
-def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
-    out = tmp_path / "map.nc"
-    assert cli.main(["map", "--links", "2", "--b", "0.05:0.5:0.05", "--k", "0:1:0.01", "--out", str(out),
-                     "--no-progress"]) == 0
-    ds = xr.open_dataset(out, engine="scipy")
-    assert set(ds.data_vars) == {"stable", "max_real"} and list(ds.stable.dims) == ["b", "k"]
-    assert ds.stable.shape == (10, 101) and "regions" in ds.attrs
-    assert out.with_suffix(".png").stat().st_size > 5000
-    assert (tmp_path / "map_R1_mode.png").stat().st_size > 5000
-    assert "stable region" in capsys.readouterr().out
-
-
-def test_map_command_draws_a_three_link_volume(tmp_path, capsys):
-    out = tmp_path / "vol.nc"
-    assert cli.main(["map", "--links", "3", "--b", "0.1:0.4:0.1", "--k", "0:2:0.05", "--out", str(out),
-                     "--no-progress", "--workers", "1"]) == 0
-    assert xr.open_dataset(out, engine="scipy").stable.dims == ("b", "k1", "k2")
-    assert out.with_suffix(".png").stat().st_size > 5000
-
-
-def test_map_command_takes_the_panel_method(tmp_path, capsys):
-    out = tmp_path / "panels.nc"
-    assert cli.main(["map", "--links", "2", "--b", "0.1:0.2:0.1", "--k", "0:1:0.01", "--added-mass", "panels:64",
-                     "--out", str(out), "--no-progress", "--workers", "1"]) == 0
-    ds = xr.open_dataset(out, engine="scipy")
-    assert ds.attrs["added_mass"] == "panels:64" and ds.stable.values.any()
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["--links", "4", "--b", "0.1", "--k", "0:1:0.1"], "2 or 3"),
-    (["--links", "2", "--b", "0.5:0.1:0.1", "--k", "0:1:0.1"], "reversed"),
-    (["--links", "2", "--b", "0.1", "--k", "0:1:0.1", "--cross-section"], "needs --links 3"),
-])
-def test_map_command_bad_input(argv, message, tmp_path, capsys):
-    assert cli.main(["map", *argv, "--out", str(tmp_path / "m.nc"), "--no-progress"]) == 2
-    assert message in capsys.readouterr().err
-
-
 def test_bluff_threshold_of_the_three_link_cross_section():
     k = parse_range("0:2:0.05", "k")
     b_star = bluff_threshold([k], 2.5, 2.6, cross_section=True)
-    assert b_star == pytest.approx(2.53583, abs=2e-4)  # the onset is at k = 2, on both grids (README)
+    # the onset is at k = 2, on both grids (docs/findings.md); bisection to 1e-4, measured 2.5357910
+    assert b_star == pytest.approx(2.53583, rel=0, abs=1e-4)
 
 
 def test_three_link_map_is_symmetric_under_swapping_the_hinges():
@@ -175,4 +140,6 @@ def test_three_link_map_is_symmetric_under_swapping_the_hinges():
     stable = ds.stable.values
     assert stable.any()
     assert np.array_equal(stable, np.swapaxes(stable, 1, 2))
-    assert np.allclose(ds.max_real.values, np.swapaxes(ds.max_real.values, 1, 2), atol=1e-9)
+    # measured 1.06e-10 with one BLAS thread (3.7e-11 with two), |max_real| up to 0.81: the fluid data's
+    # accuracy, 1e-10 scaled
+    assert np.allclose(ds.max_real.values, np.swapaxes(ds.max_real.values, 1, 2), rtol=0, atol=1e-9)
