@@ -106,6 +106,11 @@ FAULTS = {
         (r"the links are very thin \(b=1e-08\)",), never=("e+13", "looser tol")),
     "b = 1e6 warns that it is not validated": Fault(
         ["stability", "--links", "1", "--b", "1e6"], 0, (r"warning: b=1e\+06 lies outside \[0\.01, 2\]",)),
+    "a map beyond b = 2 warns once, not once per b (nor per worker)": Fault(
+        ["map", "--links", "2", "--b", "1.9:2.3:0.1", "--k", "0:0.5:0.1", "--workers", "2", "--no-progress",
+         "--out", "{tmp}/m.nc"], 0,
+        (r"\Aswimmer: warning: b from 1\.9 to 2\.3 reaches outside \[0\.01, 2\][^\n]*\n(?![\s\S]*not validated)",),
+        made=("m.nc",)),
     "a repeated --k": Fault(simulate("--k", "0.5", "--csv", "{tmp}/k.csv"), 2, (r"--k given twice",),
                             absent=("k.csv",)),
     "a negative k reads as a plain number": Fault(

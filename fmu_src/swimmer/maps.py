@@ -31,7 +31,7 @@ import numpy as np
 from . import cache
 from .defaults import ADDED_MASS_TOL, L
 from .linear import CoastData, Stability, analyse, coast_data, jacobian, jacobian_parts
-from .params import check_chain
+from .params import check_chain, warn_unvalidated_b
 
 LOG = logging.getLogger(__name__)
 
@@ -75,13 +75,14 @@ def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie
     b_values = np.asarray(b_values, dtype=float)
     for b in b_values:
         check_chain(b, l, n_links)
+    warn_unvalidated_b(float(b_values.min()), float(b_values.max()))  # once, not once per b
     n = n_links - 1
     jobs = [(float(b), float(l), n_links, method, float(tol)) for b in b_values]
     rows = [_cached_row(job) for job in jobs]
     missing = [i for i, row in enumerate(rows) if row is None]
     todo = [jobs[i] for i in missing]
     workers = max(1, min(int(workers), len(todo)))
-    pool = (ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_leave_interrupts)
+    pool = (ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_start_worker)
             if workers > 1 else None)
     try:
         computed = pool.map(_fluid_row, todo) if pool else map(_fluid_row, todo)
@@ -103,10 +104,12 @@ def fluid_table(b_values: np.ndarray, l: float, n_links: int, method: str = "bie
     return FluidTable(b_values, l, n, A0s, Aks, accuracy, corners)
 
 
-def _leave_interrupts() -> None:
-    """In a worker: ignore SIGINT, which a terminal sends to the whole process group; the parent
-    handles it (keeps the finished rows, cancels the rest) and the worker ends with the pool."""
+def _start_worker() -> None:
+    """In a worker: ignore SIGINT, which a terminal sends to the whole process group (the parent
+    handles it: keeps the finished rows, cancels the rest; the worker ends with the pool); and
+    leave the warning about unvalidated ``b`` to the parent, which gave it once for the grid."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.getLogger(warn_unvalidated_b.__module__).setLevel(logging.ERROR)
 
 
 def _fluid_row(job):
@@ -401,6 +404,7 @@ def bluff_threshold(ks: list[np.ndarray], lo: float, hi: float, l: float = L, xt
     ``k1 = k2`` on the single grid ``ks[0]``.
     """
     n = 2 if cross_section else len(ks)
+    warn_unvalidated_b(lo, hi)  # once for the bracket, not once per bisection step
 
     def any_stable(b: float) -> bool:
         corners = fluid_table(np.array([b]), l, n + 1, method, tol).corners[0]

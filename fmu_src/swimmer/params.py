@@ -39,17 +39,20 @@ def check_b(b: float) -> float:
     return b
 
 
-_WARNED_B: set[float] = set()
+_WARNED_B: list[tuple[float, float]] = []  #: the intervals of b warned about in this process
 
 
-def warn_unvalidated_b(b: float) -> None:
-    """Warn (once per process and value) when ``b`` lies outside ``B_VALIDATED``: the model runs
-    there, but its accuracy (added mass, conservation) has not been measured."""
-    if B_VALIDATED[0] <= b <= B_VALIDATED[1] or b in _WARNED_B:
+def warn_unvalidated_b(low: float, high: float | None = None) -> None:
+    """Warn when ``b``, or some ``b`` in ``[low, high]`` (a grid's range), lies outside ``B_VALIDATED``:
+    the model runs there, but its accuracy (added mass, conservation) has not been measured. Once
+    per process for each value or interval; a warned interval covers the values in it."""
+    high = low if high is None else high
+    if B_VALIDATED[0] <= low and high <= B_VALIDATED[1] or any(a <= low and high <= z for a, z in _WARNED_B):
         return
-    _WARNED_B.add(b)
-    LOG.warning("b=%g lies outside [%g, %g], the aspect ratios whose accuracy docs/convergence.md measures: "
-                "the results are not validated there", b, *B_VALIDATED)
+    _WARNED_B.append((low, high))
+    what = f"b={low:g} lies" if low == high else f"b from {low:g} to {high:g} reaches"
+    LOG.warning("%s outside [%g, %g], the aspect ratios whose accuracy docs/convergence.md measures: "
+                "the results are not validated there", what, *B_VALIDATED)
 
 
 def check_l(l: float) -> float:
