@@ -43,13 +43,15 @@ from pathlib import Path
 
 import numpy as np
 
+from swimmer import defaults
 from swimmer.defaults import PAPER_B, PAPER_K
 
 from .fmu_interface import SwimmerFMU
 
-RTOL = 1e-10  #: integrator tolerance of the ``linear`` runs (compared with the linearised model)
+RTOL = defaults.RTOL  #: integrator tolerance of the ``linear`` runs (compared with the linearised model)
 RTOL_CONSERVATION = 1e-12  #: of every other run: those whose conservation is checked, and their repeats
-T_END, STEP, ODD_STEP = 80.0, 0.01, 0.037
+T_END, STEP = defaults.PAPER_T_END, defaults.DT_OUT  #: the paper's experiment, sampled as the paper does
+ODD_STEP = 0.037  #: a communication step that does not divide the others
 EPSILONS = (2e-3, 1e-3)
 SHIFTED_POSE = (3.0, -2.0, 0.7)
 STATE_RUN, SAVE_AT = 50.0, 30.0
