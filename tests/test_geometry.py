@@ -15,7 +15,10 @@ from swimmer.geometry import (
     check_configuration,
     clearances,
     contact_angle,
+    link_angles,
+    link_poses,
     pair_clearance,
+    rotation,
 )
 
 
@@ -23,6 +26,19 @@ def test_two_link_centre_matches_paper():
     theta, l = 0.7, 1.1
     r = centres(np.array([theta]), l)
     assert np.allclose(r[1], [l * (1 + math.cos(theta)), l * math.sin(theta)], rtol=0, atol=1e-15)  # size <= 2
+
+
+@pytest.mark.parametrize("theta", [[], [0.3], [0.3, -0.5], [0.2, 0.4, -0.1]])
+def test_link_poses_place_the_chain_in_the_plane(theta):
+    """The FMU's link outputs (``link_poses``, a plain loop) are the body-frame chain (``centres``,
+    ``link_angles``) moved by link 0's pose: rotated by beta and shifted (sizes up to 7; measured
+    8.9e-16 for the positions, 3.3e-16 for the angles)."""
+    x0, y0, beta = 2.5, -1.25, 0.8
+    poses = np.array(link_poses(theta, 1.1, (x0, y0, beta)))
+    theta = np.array(theta)
+    expected = centres(theta, 1.1) @ rotation(beta).T + [x0, y0]
+    np.testing.assert_allclose(poses[:, :2], expected, rtol=0, atol=4e-15)
+    np.testing.assert_allclose(poses[:, 2], beta + link_angles(theta), rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("theta", [[0.3], [0.3, -0.5], [0.2, 0.4, -0.1]])
