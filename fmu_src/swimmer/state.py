@@ -56,36 +56,38 @@ class StateLayout:
     """Where each part of the state vector of a chain with ``n`` hinges lies.
 
     Slices and index arrays select from a state ``y`` of shape ``(..., size)`` along its last axis.
+    Each is computed once per layout (``cached_property``): the right-hand side reads them at every
+    evaluation.
     """
 
     n: int
 
-    @property
+    @cached_property
     def size(self) -> int:
         """Length ``2n + 6`` of the state."""
         return 2 * self.n + 6
 
-    @property
+    @cached_property
     def velocity(self) -> slice:
         """``(u, v, Omega)``: link 0's velocity in its own frame."""
         return slice(0, 3)
 
-    @property
+    @cached_property
     def theta(self) -> slice:
         """The shape angles ``theta_1..n`` (rad)."""
         return slice(3, 3 + self.n)
 
-    @property
+    @cached_property
     def dtheta(self) -> slice:
         """Their rates ``dtheta_1..n``."""
         return slice(3 + self.n, 3 + 2 * self.n)
 
-    @property
+    @cached_property
     def eta(self) -> slice:
         """The reduced state ``eta = (u, v, Omega, theta.., dtheta..)``, ``2n + 3`` entries."""
         return slice(0, 3 + 2 * self.n)
 
-    @property
+    @cached_property
     def pose(self) -> slice:
         """Link 0's pose ``(x, y, beta)``."""
         return slice(3 + 2 * self.n, 6 + 2 * self.n)
@@ -111,7 +113,7 @@ class StateLayout:
         """The entries' names in interface order."""
         return tuple(self.names[i] for i in self.interface_order)
 
-    @property
+    @cached_property
     def conserved_names(self) -> tuple[str, ...]:
         """The conserved quantities a chain reports: ``CONSERVED``, without ``V`` for one link (no spring)."""
         return CONSERVED if self.n else tuple(name for name in CONSERVED if name != "V")
