@@ -48,6 +48,20 @@ def test_two_links_csv_header_and_initial_row(tmp_path, capsys):
     assert len(lines) == 1 and SUMMARY.match(lines[0]) and lines[0].startswith("b=0.1 k=0.35: t=2 ")
 
 
+def test_a_constant_torque_adds_its_work_to_the_csv(tmp_path, capsys):
+    """``--torque``: the CSV gains ``W`` after the state; ``E - E(0) = W = tau (theta - theta(0))``."""
+    out = tmp_path / "run.csv"
+    assert cli.main(TWO_LINKS + ["--torque", "0.02", "--t-end", "5", "--rtol", "1e-12", "--csv", str(out)]) == 0
+    header, data = read_csv(out)
+    assert ",".join(header) == "t,x,y,beta,u,v,Omega,theta1,dtheta1,W,E,T_body,T_fluid,V,px,py,h"
+    col = {name: data[:, i] for i, name in enumerate(header)}
+    assert np.ptp(col["theta1"]) > 0.05  # the torque bends the chain from straight (measured 0.19)
+    np.testing.assert_allclose(col["W"], 0.02 * col["theta1"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(col["E"] - col["E"][0], col["W"], rtol=0, atol=1e-12)
+    summary = capsys.readouterr().out
+    assert float(re.search(r"drift E=(\S+)", summary).group(1)) <= 1e-9  # the drift of E - W
+
+
 def test_three_links_header_order(tmp_path):
     out = tmp_path / "run.csv"
     # panels: the direct model (a three-link Chebyshev surrogate takes about a minute to build)
@@ -82,8 +96,11 @@ def test_plot_writes_three_pngs(tmp_path, capsys):
         ({"--added-mass": "foo"}, "added-mass method 'foo' not understood"),
         ({"--links": "0"}, "number of links must be an integer in [1, 12]"),
         ({"--b": "abc"}, "argument --b: invalid float value"),
+        ({"--torque": "nan"}, "torque must be finite, got torque[0] = nan"),
+        ({"--torque": ["0.1", "0.2"]}, "--links 2 needs exactly 1 value(s) of --torque"),
     ],
-    ids=["b=0", "b=nan", "k=-1", "k-count", "l=1", "t_end=0", "dt_out<0", "rtol=1", "added-mass", "links=0", "b=abc"],
+    ids=["b=0", "b=nan", "k=-1", "k-count", "l=1", "t_end=0", "dt_out<0", "rtol=1", "added-mass", "links=0", "b=abc",
+         "torque=nan", "torque-count"],
 )
 def test_bad_input_exits_2_naming_the_parameter(tmp_path, capsys, change, message):
     options = {"--links": "2", "--b": "0.1", "--k": "0.35", "--t-end": "1", "--csv": str(tmp_path / "run.csv")}

@@ -93,6 +93,10 @@ MUTANTS = (
     Mutant("ATOL_RATIO 1e-1", "fmu_src/swimmer/defaults.py", "ATOL_RATIO = 1e-2", "ATOL_RATIO = 1e-1",
            ("tests/test_dynamics_conservation.py::test_rigid_ellipse_matches_closed_form[3.0]",)),
     Mutant("pose sign", "fmu_src/swimmer/dynamics.py", "u * s + v * c", "u * s - v * c", CONSERVATION),
+    Mutant("hinge torque sign", "fmu_src/swimmer/dynamics.py", "force[3:] += tau", "force[3:] -= tau",
+           ("tests/test_torques.py::test_constant_torques_change_the_energy_by_their_work[0.1-k0-tau0]",)),
+    Mutant("torque work dropped", "fmu_src/swimmer/dynamics.py", "tau @ zeta[3:]  #", "0.0 * tau @ zeta[3:]  #",
+           ("tests/test_torques.py::test_constant_torques_change_the_energy_by_their_work[0.1-k0-tau0]",)),
     # (not halving the last coefficient instead is equivalent in practice: it is below tol in a converged fit)
     Mutant("Chebyshev: c_0 not halved", "fmu_src/swimmer/chebyshev.py",
            "for end in (0, degree):", "for end in (degree,):",

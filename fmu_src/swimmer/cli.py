@@ -142,7 +142,7 @@ def run_case(swimmer: Swimmer, y0: np.ndarray, t_end: float, dt_out: float, rtol
     so in a note. ``seconds`` is the integration's wall time.
     """
     start = time.perf_counter()
-    with CsvWriter(csv_path, swimmer.n) as writer, progress_bar(t_end, progress) as bar:
+    with CsvWriter(csv_path, swimmer.n, swimmer.layout.work) as writer, progress_bar(t_end, progress) as bar:
         def advance(t: float) -> None:  # (stage times: within a step, and a rejected step goes back)
             if t > bar.n:
                 bar.n = min(t, t_end)  # (set, not summed: increments would round past the total)
@@ -194,12 +194,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     theta = per_hinge("--theta", args.theta if args.theta is not None else [0.0] * (n_links - 1), n_links)
     dtheta = per_hinge("--dtheta", args.dtheta if args.dtheta is not None else [0.0] * (n_links - 1), n_links)
     velocity = [check_finite(name, value) for name, value in (("u", args.u), ("v", args.v), ("omega", args.omega))]
+    torque = None if args.torque is None else per_hinge("--torque", args.torque, n_links)
     check_integration(args)
     method = Method.parse(args.added_mass)
     check_file("--csv", args.csv)
     if args.plot is not None:
         check_folder("--plot", Path(args.plot).parent, args.plot)
-    swimmer = Swimmer(args.b, k, args.l, method=str(method), half_width=args.theta_range)
+    swimmer = Swimmer(args.b, k, args.l, method=str(method), half_width=args.theta_range, torque=torque)
     y0 = swimmer.state(theta, dtheta, *velocity)
     return report(run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, args.csv, args.plot, args.max_seconds,
                            not args.no_progress))
@@ -460,6 +461,11 @@ def _add_simulate(subparsers) -> None:
                        help="velocity of link 0 across its axis, along b2 (units U; default: %(default)g)")
     start.add_argument("--omega", type=float, default=0.0,
                        help="angular velocity Omega of link 0 (units U/a; default: %(default)g)")
+    driven = p.add_argument_group("hinge torques")
+    driven.add_argument("--torque", type=float, nargs="*", metavar="TAU",
+                        help="constant torque tau_i at each hinge (on link i, its reaction on link i-1; positive "
+                             "drives theta_i up), N-1 values (units rho*pi*a^2*U^2; default: none). The CSV then "
+                             "has the torques' work W, and the drift of E is that of E - W")
     fluid = _add_run_options(p, t_end_default=None)
     fluid.add_argument("--theta-range", type=float, default=None, metavar="RAD",
                        help="half-width of the box |theta_i| <= RAD the added-mass surrogate covers (rad; "

@@ -8,6 +8,7 @@ as ``swimmer.state.StateLayout`` says. Nondimensional: lengths in ``a``, times i
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,6 +42,13 @@ class Swimmer:
         Half-width (rad) of the surrogate's box of shapes; ``None`` for the default.
     surrogate : bool or None
         Force the Chebyshev surrogate on or off; ``None`` chooses (see ``inertia_model.inertia_model``).
+    torque : None, array_like of shape (n,), or callable
+        Hinge torques ``tau_i`` (units ``rho pi a^2 U^2``): the torque at hinge ``i`` on link ``i``,
+        and its reaction on link ``i - 1``; positive ``tau_i`` drives ``theta_i`` up. They add to the
+        generalised force of ``theta_i`` (``docs/model.md`` section 6). Constant values, or a function
+        ``torque(t, y) -> (n,)`` of the time and the full state (a feedback law). With torques, the
+        state carries their work ``W`` as one more entry (``StateLayout(n, work=True)``), so that
+        ``E - W`` is conserved; ``None`` (no torques) leaves the state as it is.
     """
 
     b: float
@@ -50,6 +58,7 @@ class Swimmer:
     tol: float = ADDED_MASS_TOL
     half_width: float | None = None
     surrogate: bool | None = None
+    torque: "np.ndarray | Callable[[float, np.ndarray], np.ndarray] | None" = None
     model: InertiaModel = field(init=False, repr=False)
     contact: ContactMonitor = field(init=False, repr=False)
     layout: StateLayout = field(init=False, repr=False)
@@ -62,7 +71,9 @@ class Swimmer:
         self.model = inertia_model(self.b, self.l, self.n + 1, str(self.method), self.tol, self.half_width,
                                    self.surrogate)
         self.contact = ContactMonitor(self.b, self.l, self.n + 1)
-        self.layout = StateLayout(self.n)
+        if self.torque is not None and not callable(self.torque):
+            self.torque = check_vector("torque", self.torque, self.n)
+        self.layout = StateLayout(self.n, work=self.torque is not None)
 
     @property
     def n(self) -> int:
@@ -92,6 +103,9 @@ class Swimmer:
         force[1] -= omega * g[0]
         force[2] += v * g[0] - u * g[1]
         force[3:] += 0.5 * (dM_zeta @ zeta) - self.k * theta
+        tau = self.torques(t, y)
+        if tau is not None:
+            force[3:] += tau
         _, dzeta, info = _solve_spd(M, force)
         if info:
             raise np.linalg.LinAlgError(f"mass matrix not positive definite at theta={theta.tolist()}")
@@ -101,7 +115,23 @@ class Swimmer:
         out[layout.theta] = zeta[3:]
         out[layout.dtheta] = dzeta[3:]
         out[layout.pose] = (u * c - v * s, u * s + v * c, omega)
+        if tau is not None:
+            out[layout.work_index] = tau @ zeta[3:]  # dW/dt = tau . dtheta/dt
         return out
+
+    def torques(self, t: float, y: np.ndarray) -> np.ndarray | None:
+        """The hinge torques at ``(t, y)``, shape ``(n,)``, or ``None`` without torques.
+
+        Raises ``ValueError`` if a torque function returns the wrong number of values or one that
+        is not finite.
+        """
+        if self.torque is None or not callable(self.torque):
+            return self.torque
+        tau = np.asarray(self.torque(t, y), dtype=float)
+        if tau.shape != (self.n,) or not np.isfinite(tau).all():
+            raise ValueError(f"the torque function gave {tau.tolist()} at t={t:.10g}: it must give {self.n} "
+                             "finite values, one per hinge")
+        return tau
 
     def conserved(self, y: np.ndarray) -> Conserved:
         """Energy and momenta of a state ``y`` (2n+6,) or of each row of ``y`` (samples, 2n+6).
@@ -147,10 +177,11 @@ class Swimmer:
 
     def state(self, theta=None, dtheta=None, u: float = 1.0, v: float = 0.0, omega: float = 0.0,
               pose=(0.0, 0.0, 0.0)) -> np.ndarray:
-        """A full state vector from its parts (defaults: straight, coasting at ``u = 1`` from the origin)."""
+        """A full state vector from its parts (defaults: straight, coasting at ``u = 1`` from the
+        origin; with torques, ``W = 0``)."""
         n = self.n
         theta = np.zeros(n) if theta is None else check_vector("theta", theta, n)
         dtheta = np.zeros(n) if dtheta is None else check_vector("dtheta", dtheta, n)
         rest = check_vector("initial velocity (u, v, omega)", [u, v, omega], 3)
         pose = check_vector("initial pose (x, y, beta)", pose, 3)
-        return np.concatenate((rest, theta, dtheta, pose))
+        return np.concatenate((rest, theta, dtheta, pose, np.zeros(int(self.layout.work))))

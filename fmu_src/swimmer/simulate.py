@@ -56,14 +56,16 @@ class Trajectory:
     ----------
     t : ndarray, shape (samples,)
         Times.
-    y : ndarray, shape (samples, 2n+6)
-        States ``(u, v, Omega, theta.., dtheta.., x, y, beta)`` (``swimmer.state``).
+    y : ndarray, shape (samples, 2n+6), or (samples, 2n+7) with ``work``
+        States ``(u, v, Omega, theta.., dtheta.., x, y, beta [, W])`` (``swimmer.state``).
     conserved : Conserved
         Energy and momenta at each sample.
     n : int
         Number of hinges.
     nfev : int
         Right-hand side evaluations used.
+    work : bool
+        Whether the states end with the work ``W`` of hinge torques.
     """
 
     t: np.ndarray
@@ -71,11 +73,12 @@ class Trajectory:
     conserved: Conserved
     n: int
     nfev: int
+    work: bool = False
 
     @property
     def layout(self) -> StateLayout:
         """Where each part of a state lies in the rows of ``y``."""
-        return StateLayout(self.n)
+        return StateLayout(self.n, self.work)
 
     def columns(self) -> dict[str, np.ndarray]:
         """The CSV columns in interface order: ``t, x, y, beta, u, v, Omega, theta.., dtheta.., E, ..``."""
@@ -86,15 +89,16 @@ class Trajectory:
     def from_columns(cls, columns, n: int) -> "Trajectory":
         """The inverse of ``columns``: a trajectory from named columns (``t`` or ``time``, the state
         and ``E, T_body, ..``), such as a CSV's or an FMU's outputs. With one link (``n = 0``) ``V``
-        may be absent: there is no spring."""
+        may be absent: there is no spring. A column ``W`` makes it a driven run (``work``)."""
         t = np.asarray(columns["t"] if "t" in columns else columns["time"], dtype=float)
         parts = {name: np.asarray(columns[name], dtype=float) if name in columns or n else np.zeros_like(t)
                  for name in CONSERVED}
-        return cls(t, StateLayout(n).from_columns(columns), Conserved(**parts), n, 0)
+        work = "W" in columns
+        return cls(t, StateLayout(n, work).from_columns(columns), Conserved(**parts), n, 0, work)
 
     def write_csv(self, path) -> None:
         """Write the columns (header row, then one row per sample, 17 significant digits)."""
-        with CsvWriter(path, self.n) as writer:
+        with CsvWriter(path, self.n, self.work) as writer:
             writer(self)
 
     @classmethod
@@ -103,14 +107,16 @@ class Trajectory:
         conserved = Conserved(**{name: np.concatenate([getattr(p.conserved, name) for p in parts])
                                  for name in CONSERVED})
         return cls(np.concatenate([p.t for p in parts]), np.concatenate([p.y for p in parts]), conserved,
-                   parts[0].n, parts[-1].nfev)
+                   parts[0].n, parts[-1].nfev, parts[0].work)
 
     def drift(self, body_length: float) -> dict[str, float]:
         """Largest deviations from the initial values: energy relative to ``E(0)``, linear momentum
         relative to ``|p(0)|``, angular momentum relative to ``|p(0)| * body_length``. A zero
-        reference (a body at rest, or with no net momentum) leaves that drift absolute."""
+        reference (a body at rest, or with no net momentum) leaves that drift absolute. In a driven
+        run the energy's is that of ``E - W``, which the torques' work leaves conserved."""
         c = self.conserved
-        return drift(c.E, c.px, c.py, c.h, body_length)
+        energy = c.E - self.y[:, self.layout.work_index] if self.work else c.E
+        return drift(energy, c.px, c.py, c.h, body_length)
 
 
 #: what ``simulate`` hands each chunk of samples to
@@ -121,11 +127,11 @@ class CsvWriter:
     """A ``SampleSink`` that appends each chunk to a CSV file (``Trajectory.columns``, 17 significant
     digits) and flushes it, so that the file holds every sample handed on so far. A context manager."""
 
-    def __init__(self, path, n: int):
+    def __init__(self, path, n: int, work: bool = False):
         self.path, self.rows = path, 0
         self._file = open(path, "w", newline="")
         self._writer = csv.writer(self._file)
-        names = ["t", *StateLayout(n).interface_names, *CONSERVED]
+        names = ["t", *StateLayout(n, work).interface_names, *CONSERVED]
         self._writer.writerow(names)
         self._file.flush()
 
@@ -352,7 +358,7 @@ class Stepper:
             except (ValueError, np.linalg.LinAlgError) as err:
                 self.t, self.y = t_old, self._absolute(y_old)
                 kind = "contact" if isinstance(err, ContactError) else "integrator"
-                what = "links touch" if kind == "contact" else "the mass matrix failed"
+                what = "links touch" if kind == "contact" else "the right-hand side (mass matrix or torques) failed"
                 raise SimulationError(f"{what} in the step after t={t_old:.10g}: {err}", t_old, kind=kind) from err
             if solver.status == "failed":
                 self.t, self.y = t_old, self._absolute(y_old)
@@ -407,7 +413,7 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = DT_OUT, rtol: f
         stepper = Stepper(swimmer, y0, rtol)
     except SimulationError as err:  # it could not start: the run is its initial state
         first = np.asarray(y0, dtype=float)[None, :]
-        err.trajectory = Trajectory(times[:1], first, swimmer.conserved(first), swimmer.n, 0)
+        err.trajectory = Trajectory(times[:1], first, swimmer.conserved(first), swimmer.n, 0, swimmer.layout.work)
         if sink is not None:
             sink(err.trajectory)
         raise
@@ -420,7 +426,7 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = DT_OUT, rtol: f
     def hand_on() -> None:
         if pending:
             t, y = np.array([p[0] for p in pending]), np.array([p[1] for p in pending])
-            chunk = Trajectory(t, y, swimmer.conserved(y), swimmer.n, stepper.nfev)
+            chunk = Trajectory(t, y, swimmer.conserved(y), swimmer.n, stepper.nfev, swimmer.layout.work)
             with interrupts.held():  # handed on whole, or not at all (then the ``finally`` below does it)
                 chunks.append(chunk)
                 pending.clear()

@@ -5,9 +5,11 @@ The integrated state of a chain with ``n`` hinges (``n + 1`` links) is
     y = (u, v, Omega, theta_1..n, dtheta_1..n, x, y, beta),   length 2n + 6
 
 (``docs/model.md`` section 8): the reduced state ``eta`` (``2n + 3``: the velocities of link 0 in
-its own frame, the shape angles and their rates) followed by link 0's pose in the plane. The
-interface (the CSV columns, the FMU's outputs, the harness) lists the pose first:
-``x, y, beta, u, v, Omega, theta.., dtheta..``, then the conserved quantities ``CONSERVED``.
+its own frame, the shape angles and their rates) followed by link 0's pose in the plane. A chain
+driven by hinge torques also integrates ``W``, the work the torques have done since the start,
+as one more entry at the end (``work=True``). The interface (the CSV columns, the FMU's outputs,
+the harness) lists the pose first: ``x, y, beta, u, v, Omega, theta.., dtheta.. [, W]``, then the
+conserved quantities ``CONSERVED``.
 Everything that reads or writes a state by position uses a ``StateLayout``.
 """
 
@@ -42,7 +44,7 @@ CONSERVED = tuple(f.name for f in fields(Conserved))  #: E, T_body, T_fluid, V, 
 UNITS = {
     "x": "a", "y": "a", "beta": "rad", "u": "U", "v": "U", "Omega": "rad.U/a", "theta": "rad", "dtheta": "rad.U/a",
     "E": "rho.pi.a2.U2", "T_body": "rho.pi.a2.U2", "T_fluid": "rho.pi.a2.U2", "V": "rho.pi.a2.U2",
-    "px": "rho.pi.a2.U", "py": "rho.pi.a2.U", "h": "rho.pi.a3.U",
+    "px": "rho.pi.a2.U", "py": "rho.pi.a2.U", "h": "rho.pi.a3.U", "W": "rho.pi.a2.U2",
 }
 
 
@@ -53,7 +55,8 @@ def unit(name: str) -> str:
 
 @dataclass(frozen=True)
 class StateLayout:
-    """Where each part of the state vector of a chain with ``n`` hinges lies.
+    """Where each part of the state vector of a chain with ``n`` hinges lies (and, with ``work``,
+    the work ``W`` of the hinge torques).
 
     Slices and index arrays select from a state ``y`` of shape ``(..., size)`` along its last axis.
     Each is computed once per layout (``cached_property``): the right-hand side reads them at every
@@ -61,10 +64,18 @@ class StateLayout:
     """
 
     n: int
+    work: bool = False
 
     @cached_property
     def size(self) -> int:
-        """Length ``2n + 6`` of the state."""
+        """Length ``2n + 6`` of the state (``2n + 7`` with ``work``)."""
+        return 2 * self.n + 6 + self.work
+
+    @cached_property
+    def work_index(self) -> int:
+        """Index of ``W`` (only with ``work``)."""
+        if not self.work:
+            raise ValueError("this state has no work entry (no hinge torques)")
         return 2 * self.n + 6
 
     @cached_property
@@ -101,12 +112,12 @@ class StateLayout:
     def names(self) -> tuple[str, ...]:
         """The entries' names in state order."""
         return (("u", "v", "Omega") + tuple(f"theta{i}" for i in range(1, self.n + 1))
-                + tuple(f"dtheta{i}" for i in range(1, self.n + 1)) + ("x", "y", "beta"))
+                + tuple(f"dtheta{i}" for i in range(1, self.n + 1)) + ("x", "y", "beta") + ("W",) * self.work)
 
     @cached_property
     def interface_order(self) -> np.ndarray:
-        """Indices of the entries in interface order: the pose first, then ``eta``."""
-        return np.r_[self.pose, self.eta]
+        """Indices of the entries in interface order: the pose first, then ``eta`` (then ``W``)."""
+        return np.r_[self.pose, self.eta, self.size - 1 : self.size - 1 + self.work]
 
     @cached_property
     def interface_names(self) -> tuple[str, ...]:
