@@ -99,3 +99,71 @@ def test_nonlinear_runs_approach_the_linear_reference_quadratically():
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     assert np.all(np.abs(ratios - 4.0) < 0.4), (errors, ratios)
     assert errors[-1] < 60 * (5e-4) ** 2  # measured C = 48.5: the slow mode responds strongly
+
+
+# -- hinge torques: feedback and damping (the coast stays an equilibrium: the torques vanish there) --
+
+
+def damped(b, k, c):
+    """A swimmer with hinge damping torques ``-c_i thetadot_i``."""
+    n = len(k)
+    return Swimmer(b, k, torque=lambda t, y: -np.asarray(c) * y[3 + n : 3 + 2 * n])
+
+
+@pytest.mark.parametrize("b, k, c", [(0.1, [0.35], [0.3]), (0.2, [0.3, 0.6], [0.05, 0.2])])
+def test_damping_part_matches_differences_of_the_nonlinear_equations(b, k, c):
+    A = jacobian(coast_data(b, 1.1, len(k) + 1), k, damping=c)
+    assert np.max(np.abs(A - fd_jacobian(damped(b, k, c)))) < 1e-8  # as the undamped Jacobian
+
+
+def test_hinge_damping_destabilises_the_passively_stable_coast():
+    """b = 0.1, k = 0.35 is stable without damping (marginally: a relative equilibrium held by the
+    fluid's coupling, not an energy minimum). A lossy hinge, ``tau = -Kd thetadot``, makes the slow
+    mode grow, at a rate about 0.18 Kd for small Kd, while the fast mode decays: a dissipation-induced
+    instability. The nonlinear run from theta1 = 1e-6 follows the damped linearisation (it grows
+    1000-fold in T = 100; measured agreement 1.7e-5 relative)."""
+    data = coast_data(0.1, 1.1, 2)
+    assert analyse(jacobian(data, [0.35]), data.accuracy).stable
+    rates = []
+    for kd in (1e-3, 1e-2, 0.1, 0.3):
+        result = analyse(jacobian(data, [0.35], damping=[kd]), data.accuracy)
+        upper = result.eigenvalues[result.eigenvalues.imag > 0]
+        slow = upper[np.argmin(upper.imag)]  # the slow mode (frequency 0.1353 undamped)
+        assert not result.stable and slow.real > 0.1 * kd, (kd, slow)
+        rates.append(slow.real / kd)
+    assert rates[0] == pytest.approx(0.177, rel=0.01, abs=0)  # the small-Kd slope (measured 0.1773)
+    A = jacobian(data, [0.35], damping=[0.3])
+    swimmer = damped(0.1, [0.35], [0.3])
+    run = simulate(swimmer, swimmer.state(theta=[1e-6]), 100.0, dt_out=0.5, rtol=1e-12)
+    delta0 = np.zeros(5)
+    delta0[3] = 1e-6
+    linear = linear_reference(A, delta0, run.t)[:, 3]
+    assert np.max(np.abs(linear)) > 100e-6  # it grows
+    assert np.max(np.abs(run.y[:, 3] - linear)) <= 1e-4 * np.max(np.abs(linear))
+
+
+def test_proportional_feedback_stabilises_above_its_threshold():
+    """b = 0.2, k = 0.2 is unstable; ``tau = -Kp theta`` adds ``Kp`` to ``k``, so the smallest ``Kp``
+    that stabilises is the stable tongue's lower edge minus 0.2 (``maps.boundaries``: k = 0.21158
+    at b = 0.2, so Kp* = 0.01158; the tongue's upper edge, 0.39013, bounds it above: Kp < 0.19013).
+    Below it the coast grows, above it it stays; the nonlinear runs
+    from theta1 = 1e-7 follow the linearisation on both sides (to 1e-4 relative over T = 30)."""
+    from swimmer.maps import boundaries
+
+    data = coast_data(0.2, 1.1, 2)
+    edges = boundaries(0.2, 2)
+    threshold = float(edges[np.searchsorted(edges, 0.2)]) - 0.2
+    assert threshold == pytest.approx(0.01158, rel=0, abs=1e-5)
+    for kp, stable in ((0.5 * threshold, False), (2.0 * threshold, True)):
+        A = jacobian(data, [0.2 + kp])
+        assert analyse(A, data.accuracy).stable == stable, kp
+        swimmer = Swimmer(0.2, [0.2], torque=lambda t, y, kp=kp: [-kp * y[3]])
+        run = simulate(swimmer, swimmer.state(theta=[1e-7]), 30.0, dt_out=0.5, rtol=1e-12)
+        delta0 = np.zeros(5)
+        delta0[3] = 1e-7
+        linear = linear_reference(A, delta0, run.t)[:, 3]
+        assert np.max(np.abs(run.y[:, 3] - linear)) <= 1e-4 * np.max(np.abs(linear)), kp
+        # measured: the nonlinear runs follow it to 2.8e-8 and 3.7e-8; the second half's amplitude over
+        # the first's is 6.9 below the threshold and 0.95 above
+        growth = np.max(np.abs(run.y[30:, 3])) / np.max(np.abs(run.y[:30, 3]))
+        assert (growth > 2.0) != stable, (kp, growth)

@@ -13,6 +13,11 @@ so ``A`` needs only ``M(0)``, the first columns of ``dM_i(0)`` and the Hessian o
 and is affine in the stiffnesses: ``A(k) = A_0 + sum_i k_i A_i``. ``CoastData`` holds that fluid
 data, computed once per ``(b, l, N)``.
 
+Hinge torques that vanish at the coast keep it an equilibrium. A feedback law
+``tau_i = -Kp_i theta_i - Kd_i thetadot_i`` adds ``-Kp_i dtheta_i - Kd_i dthetadot_i`` to ``dF_theta_i``:
+``Kp`` adds to the stiffness (``k -> k + Kp``), and ``Kd`` enters through ``M(0)^-1`` as a column
+of its own, ``A = A_0 + sum_i (k_i + Kp_i) A_i + sum_i Kd_i D_i`` (``damping_parts``).
+
 State order of ``A``: ``(u, v, Omega, theta_1..n, thetadot_1..n)``, size ``2n + 3``.
 """
 
@@ -30,7 +35,7 @@ from .added_mass import Method, added_mass, choose_nodes
 from .defaults import ADDED_MASS_TOL
 from .inertia_model import contact_free_half_width, inertia_model
 from .mass_matrix import generalised_parts
-from .params import check_chain, check_stiffness, warn_unvalidated_b
+from .params import check_chain, check_stiffness, check_vector, warn_unvalidated_b
 
 LOG = logging.getLogger(__name__)
 
@@ -209,11 +214,32 @@ def jacobian_parts(data: CoastData) -> tuple[np.ndarray, np.ndarray]:
     return A0, Ak
 
 
-def jacobian(data: CoastData, k) -> np.ndarray:
-    """``A(k)``, shape ``(2n+3, 2n+3)``, at the coast with ``U = 1``."""
+def damping_parts(data: CoastData) -> np.ndarray:
+    """``D``, shape ``(n, 2n+3, 2n+3)``: hinge damping torques ``tau_i = -c_i thetadot_i`` add
+    ``sum_i c_i D[i]`` to ``A`` (the ``thetadot_i`` column of ``-M(0)^-1`` in the ``zeta`` rows)."""
+    n = data.n
+    size = 2 * n + 3
+    Minv = np.linalg.inv(data.M)
+    zeta_cols = np.r_[0:3, n + 3 : 2 * n + 3]
+    D = np.zeros((n, size, size))
+    for i in range(n):
+        D[i][np.ix_(zeta_cols, [n + 3 + i])] = -Minv[:, [3 + i]]
+    return D
+
+
+def jacobian(data: CoastData, k, damping=None) -> np.ndarray:
+    """``A(k)``, shape ``(2n+3, 2n+3)``, at the coast with ``U = 1``; with ``damping`` ``c`` (one
+    per hinge, ``>= 0``: torques ``-c_i thetadot_i``), ``A(k) + sum_i c_i D_i`` (``damping_parts``).
+    The feedback ``tau = -Kp theta - Kd thetadot`` is ``jacobian(data, k + Kp, damping=Kd)``."""
     k = check_stiffness(k, data.n)
     A0, Ak = jacobian_parts(data)
-    return A0 + np.tensordot(k, Ak, axes=1)
+    A = A0 + np.tensordot(k, Ak, axes=1)
+    if damping is None:
+        return A
+    damping = check_vector("damping", damping, data.n)
+    if (damping < 0).any():
+        raise ValueError(f"damping must be >= 0 (a torque against the hinge's rate), got {damping.tolist()}")
+    return A + np.tensordot(damping, damping_parts(data), axes=1)
 
 
 @dataclass(frozen=True)
@@ -224,7 +250,9 @@ class Stability:
     ----------
     eigenvalues : ndarray, complex, shape (2n+3,)
     stable : bool
-        Every eigenvalue has ``|Re| <= tolerance``.
+        Every eigenvalue has ``Re <= tolerance``. (A conservative system's spectrum comes in pairs
+        ``+-lambda``, so there this is ``|Re| <= tolerance``: marginal stability; with damping an
+        eigenvalue may also lie to the left.)
     tolerance : float
         Bauer-Fike bound ``kappa(V) * ||dA||`` with ``||dA|| = ACCURACY_MARGIN * accuracy * ||A||``
         (``kappa(V)`` the eigenvector matrix's condition number), at least ``100 eps ||A||``.
@@ -257,7 +285,7 @@ def analyse(A: np.ndarray, accuracy: float = ADDED_MASS_TOL) -> Stability:
     if not np.isfinite(kappa):
         kappa = 1.0 / np.finfo(float).eps
     tolerance = max(kappa * ACCURACY_MARGIN * accuracy * norm, 100 * np.finfo(float).eps * norm)
-    stable = bool(np.all(np.abs(eigenvalues.real) <= tolerance))
+    stable = bool(np.all(eigenvalues.real <= tolerance))
     oscillating = np.abs(eigenvalues.imag) > tolerance
     if oscillating.any():
         candidates = np.where(oscillating & (eigenvalues.imag > 0))[0]
