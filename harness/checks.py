@@ -57,6 +57,23 @@ communication steps ..``).
     the start, so the shapes are bit-identical) and about 1e-14 for the steps. A pose that is not
     moved, or outputs a step late, differ by orders of magnitude more.
 
+``DRIFT`` also for driven runs (FMUs with hinge-torque inputs ``tau1 .. taun``: checks ``energy
+balance: ..`` and ``conservation: .. (constant torques)``, ``(piecewise-constant torques)``).
+    *Figures*: for constant torques, ``max |E(t) - E(0) - sum_i tau_i (theta_i(t) - theta_i(0))|``
+    against ``|E(0)|`` (``torque_work``): the torques' work is exactly that, whatever the FMU
+    reports as ``W``; for any torques, the drifts of ``E - W`` (``W`` the FMU's work output), of
+    ``p`` and of ``h`` (the torques are internal: they leave the momenta alone).
+    *Why the same 1e-8*: the driven runs repeat ``base`` (rtol = 1e-12) with torques of 0.01 to
+    0.02; the core's driven runs drift 1e-12 (``tests/test_torques.py``). A torque with the wrong
+    sign gives an energy error of the size of the work, O(1e-3) relative; work that is not
+    integrated, the same.
+
+``== 0 before, != 0 after``: inputs (check ``inputs: a torque set at t=20 ..``).
+    *Figure*: the largest difference of the state between ``driven/late`` and ``base`` at the
+    communication points up to t = 20, where its torques are first set (before the step from 20).
+    *Why exactly 0*: until then the two runs are the same computation; the FMU holds an input over
+    the step it is set before, so the first difference is at the next point, which must differ.
+
 ``== 0``: the state (checks ``consistency: state saved and restored ..``).
     *Figure*: the largest difference between the outputs of the ``state`` run (``base`` to
     T = 50) after t = 30 and those of the same steps repeated from the state saved and serialised
@@ -134,15 +151,23 @@ def _incomplete(name: str, outcome: Outcome, threshold: str) -> Check:
     return Check(name, outcome.scenario.name, None, threshold, False, f"run did not complete: {outcome.problem()}")
 
 
+def driven(outcome: Outcome) -> bool:
+    """Whether the run records the hinge torques' work ``W`` (an FMU with torque inputs)."""
+    return "W" in outcome.result["values"]
+
+
 def drifts(outcome: Outcome, fmu: SwimmerFMU) -> dict[str, float]:
-    """Largest relative drifts of ``E``, ``p`` and ``h`` over the run (see the module docstring),
-    by the core's definition (``swimmer.simulate.drift``)."""
-    return drift(outcome["E"], outcome["px"], outcome["py"], outcome["h"], body_length(fmu.n_links, fmu.l))
+    """Largest relative drifts of ``E`` (of ``E - W`` where the torques' work ``W`` is recorded:
+    what torques leave conserved; ``W = 0`` without them), ``p`` and ``h`` over the run (see the
+    module docstring), by the core's definition (``swimmer.simulate.drift``)."""
+    energy = outcome["E"] - outcome["W"] if driven(outcome) else outcome["E"]
+    return drift(energy, outcome["px"], outcome["py"], outcome["h"], body_length(fmu.n_links, fmu.l))
 
 
 def conservation(outcome: Outcome, fmu: SwimmerFMU, label: str) -> list[Check]:
-    """Energy, linear and angular momentum drift of one run."""
-    names = {"E": "energy E", "p": "linear momentum (px, py)", "h": "angular momentum h"}
+    """Energy (``E - W`` for a run driven by torques), linear and angular momentum drift of one run."""
+    names = {"E": "energy E - W" if outcome.scenario.name.startswith("driven/") else "energy E",
+             "p": "linear momentum (px, py)", "h": "angular momentum h"}
     threshold = f"<= {DRIFT:g}"
     if not outcome.ok:
         if outcome.result is None or len(outcome.result["time"]) < 2:
@@ -221,6 +246,38 @@ def steps(base: Outcome, other: Outcome, fmu: SwimmerFMU) -> Check:
     figure = max(_scaled_difference(base[n][index[common]], other[n][common]) for n in names)
     return Check(name, other.scenario.name, figure, threshold, figure <= SAME,
                  f"compared at the {int(common.sum())} common times")
+
+
+def torque_work(outcome: Outcome, fmu: SwimmerFMU, torque: dict) -> Check:
+    """Constant torques: ``E(t) - E(0) = sum_i tau_i (theta_i(t) - theta_i(0))``, exactly, whatever
+    the FMU reports as ``W``."""
+    name, threshold = "energy balance: constant torques do work tau (theta - theta(0))", f"<= {DRIFT:g}"
+    if not outcome.ok:
+        return _incomplete(name, outcome, threshold)
+    E = outcome["E"]
+    work = sum(tau * (outcome[f"theta{i}"] - outcome[f"theta{i}"][0]) for i, tau in
+               enumerate(torque.values(), start=1))
+    figure = float(np.max(np.abs(E - E[0] - work)) / (abs(E[0]) or 1.0))
+    moved = float(np.max(np.abs(work)))
+    return Check(name, outcome.scenario.name, figure, threshold, figure <= DRIFT and moved > 0,
+                 f"relative to |E(0)|; the torques' work reaches {moved:.3g}")
+
+
+def input_timing(base: Outcome, late: Outcome, fmu: SwimmerFMU, at: float) -> Check:
+    """A torque first set at ``at`` (before the step from ``at``): the run equals ``base`` up to and
+    including ``at``, and differs from the next communication point on."""
+    name = f"inputs: a torque set at t={at:g} changes the run from that step on, not before"
+    threshold = "== 0 before, != 0 after"
+    for outcome in (base, late):
+        if not outcome.ok:
+            return _incomplete(name, outcome, threshold)
+    t = late["time"]
+    before, after = t <= at + 1e-9, np.argmax(t > at + 1e-9)
+    figure = max(float(np.max(np.abs(late[n][before] - base[n][before]))) for n in fmu.state_names)
+    changed = any(late[n][after] != base[n][after] for n in fmu.state_names)
+    return Check(name, late.scenario.name, figure, threshold, figure == 0.0 and changed,
+                 f"largest difference up to t={at:g}; " + ("differs" if changed else "does not differ")
+                 + f" at t={t[after]:g}")
 
 
 def state(outcome: Outcome) -> list[Check]:

@@ -42,6 +42,7 @@ class SwimmerFMU:
     guid: str = ""
     can_get_and_set_state: bool = True
     can_serialize_state: bool = True
+    torques: tuple[str, ...] = ()  #: the hinge-torque inputs it declares (``tau1 .. taun``), if any
 
     @property
     def n(self) -> int:
@@ -159,5 +160,7 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
     n = hinges(variables)
     start = variables["l"].start if n else None  # (one link: l plays no part)
     cs = md.coSimulation
+    torques = tuple(f"tau{i}" for i in range(1, n + 1))
+    declared = torques if all(name in variables and variables[name].causality == "input" for name in torques) else ()
     return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else L, md.guid or "",
-                      bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate))
+                      bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate), declared if n else ())

@@ -12,6 +12,10 @@ SPEC (JSON object):
     stop_time      end of the run (default: the FMU's default experiment)
     steps          communication step sizes, used in turn (default: [the default experiment's step])
     outputs        names to record (default: every output)
+    inputs         optional schedule of inputs, ``[[time, {name: value}], ..]`` in increasing time:
+                   before each step, every input named in the schedule is set to its value at the
+                   step's start (that of the last entry at or before it); an FMU holds it over the
+                   step. (Constant inputs can also be given as start values.)
     debug_logging  turn the FMU's debug logging on (default true: the log is part of the result)
     deadline       optional wall-clock seconds for the stepping: past it the run stops after the
                    current step, keeping what it recorded (error call "deadline")
@@ -120,6 +124,13 @@ class Session:
             raise ValueError(f"the FMU has no variables named {', '.join(missing)}")
         self.names = names
         self.output_refs = [self.vars[n].valueReference for n in names]
+        self.schedule = [(float(t), dict(values)) for t, values in spec.get("inputs", [])]
+        unknown = sorted({n for _, values in self.schedule for n in values} - {
+            v.name for v in self.md.modelVariables if v.causality == "input"})
+        if unknown:
+            raise ValueError(f"the FMU has no inputs named {', '.join(unknown)}")
+        if any(later[0] < earlier[0] for earlier, later in zip(self.schedule, self.schedule[1:], strict=False)):
+            raise ValueError("the input schedule's times must increase")
         self.log: list[list] = []
         self.instances = []
         deadline = spec.get("deadline")
@@ -159,12 +170,25 @@ class Session:
         recording.time.append(points[0])
         recording.rows.append(self._call("fmi2GetReal", points[0], get, self.output_refs))
         for t, t_next in zip(points[:-1], points[1:], strict=True):
+            self._set_inputs(fmu, t)
             self._call("fmi2DoStep", t, fmu.doStep, t, t_next - t)
             recording.time.append(t_next)
             recording.rows.append(self._call("fmi2GetReal", t_next, get, self.output_refs))
             if time.perf_counter() > self.deadline_at:
                 raise CallFailed("deadline", f"stopped at t={t_next:g}: the run took longer than its "
                                  f"{self.deadline:g} s", t_next)
+
+    def _set_inputs(self, fmu, t: float) -> None:
+        """Set the scheduled inputs to their values at ``t`` (nothing before the first entry)."""
+        values: dict = {}
+        for when, entry in self.schedule:
+            if when > t + 1e-12 * max(1.0, abs(t)):
+                break
+            values.update(entry)
+        if values:
+            names = list(values)
+            self._call("fmi2SetReal inputs", t, fmu.setReal, [self.vars[n].valueReference for n in names],
+                       [float(values[n]) for n in names])
 
     def close(self) -> None:
         shutil.rmtree(self.unzipdir, ignore_errors=True)

@@ -22,6 +22,10 @@ their checks apply, and why, are explained once, in ``harness.checks``. ``base``
   linearly unstable, ``validate`` runs them at a stable point instead, named
   ``linear at b=../k=../<mode>/<eps>`` (``linear_scenarios``).
 - ``paper/b=../k=..`` (two links): ``b`` in {0.1, 0.2}, ``k`` in {0.2, 0.35, 0.5}, ``theta1 = 0.1``.
+- ``driven/constant``, ``driven/piecewise``, ``driven/late``: only for an FMU that declares the
+  hinge-torque inputs ``tau1 .. taun``: ``base`` driven by constant torques ``0.01, -0.01, ..``
+  (start values), by torques changed at t = 10, 23.7, 41.3 and 60 (the runner's input schedule),
+  and by torques first set at t = 20 (``driven_scenarios``).
 
 Every scenario process is started in its own process group and recorded, so that an interrupt
 (Ctrl-C, SIGTERM: any exception in the waiting thread) stops them all (``stop_runs``): no process
@@ -52,6 +56,10 @@ RTOL = defaults.RTOL  #: integrator tolerance of the ``linear`` runs (compared w
 RTOL_CONSERVATION = 1e-12  #: of every other run: those whose conservation is checked, and their repeats
 T_END, STEP = defaults.PAPER_T_END, defaults.DT_OUT  #: the paper's experiment, sampled as the paper does
 ODD_STEP = 0.037  #: a communication step that does not divide the others
+TORQUE = 0.01  #: the driven runs' hinge torque (rho pi a^2 U^2), alternating in sign along the chain
+SWITCHES = (0.0, 10.0, 23.7, 41.3, 60.0)  #: when ``driven/piecewise`` changes its torques
+SWITCH_TORQUES = (0.01, -0.015, 0.02, -0.005, 0.0)  #: .. to these (times ``(-1)^i`` along the chain)
+LATE = 20.0  #: when ``driven/late`` first sets its torques (a communication point of the base run)
 EPSILONS = (2e-3, 1e-3)
 SHIFTED_POSE = (3.0, -2.0, 0.7)
 STATE_RUN, SAVE_AT = 50.0, 30.0
@@ -67,6 +75,7 @@ class Scenario:
     steps: tuple = (STEP,)
     save_at: float | None = None
     outputs: tuple | None = None
+    inputs: tuple = ()  #: the runner's input schedule, ``((time, {name: value}), ..)``
 
     def spec(self, fmu: SwimmerFMU) -> dict:
         spec = {"fmu": str(fmu.path), "start_values": self.start_values, "stop_time": self.stop_time,
@@ -75,6 +84,8 @@ class Scenario:
             spec["save_at"] = self.save_at
         if self.outputs is not None:
             spec["outputs"] = list(self.outputs)
+        if self.inputs:
+            spec["inputs"] = [[t, dict(values)] for t, values in self.inputs]
         return spec
 
 
@@ -157,6 +168,7 @@ def scenarios_for(fmu: SwimmerFMU, b: float, k: list[float], directions: list[np
     if not fmu.missing_state_support:  # both flags true: the FMU says its state can be saved and restored
         out.append(Scenario("state", base, stop_time=STATE_RUN, save_at=SAVE_AT))
     out += linear_scenarios(fmu, b, k, directions)
+    out += driven_scenarios(fmu, base)
     if fmu.n_links == 2:
         for pb in PAPER_B:
             for pk in PAPER_K:
@@ -164,6 +176,24 @@ def scenarios_for(fmu: SwimmerFMU, b: float, k: list[float], directions: list[np
                                     start_values(fmu, pb, [pk], RTOL_CONSERVATION, theta1_start=0.1),
                                     outputs=("theta1", "E", "px", "py", "h")))
     return out
+
+
+def torques(fmu: SwimmerFMU, scale: float) -> dict:
+    """Hinge torques ``scale, -scale, scale, ..`` by input name."""
+    return {name: scale * (-1) ** i for i, name in enumerate(fmu.torques)}
+
+
+def driven_scenarios(fmu: SwimmerFMU, base: dict) -> list[Scenario]:
+    """For an FMU with hinge-torque inputs: the ``base`` run driven by constant torques
+    (``driven/constant``, given as start values), by torques changed at ``SWITCHES``
+    (``driven/piecewise``), and by a torque first set at ``LATE`` (``driven/late``, compared with
+    ``base``: the same run up to ``LATE``)."""
+    if not fmu.torques:
+        return []
+    schedule = tuple((t, torques(fmu, scale)) for t, scale in zip(SWITCHES, SWITCH_TORQUES, strict=True))
+    return [Scenario("driven/constant", {**base, **torques(fmu, TORQUE)}),
+            Scenario("driven/piecewise", base, inputs=schedule),
+            Scenario("driven/late", base, inputs=((LATE, torques(fmu, TORQUE)),))]
 
 
 def linear_prefix(b: float, k: list[float], requested: bool = True) -> str:

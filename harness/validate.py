@@ -8,7 +8,18 @@ from dataclasses import dataclass, field
 from . import checks
 from .fmu_interface import SwimmerFMU, inspect_fmu
 from .reference import Linearisation, contact_angle, describe, linearise, paper_verdicts
-from .scenarios import EPSILONS, Outcome, linear_prefix, linear_scenarios, run_all, run_one, scenarios_for
+from .scenarios import (
+    EPSILONS,
+    LATE,
+    TORQUE,
+    Outcome,
+    linear_prefix,
+    linear_scenarios,
+    run_all,
+    run_one,
+    scenarios_for,
+    torques,
+)
 
 #: default parameter points, stable for the linear check: ``{links: (b, k per hinge)}``
 DEFAULT_POINTS = {1: (2.0, 0.0), 2: (0.1, 0.35), 3: (0.1, 0.6)}
@@ -170,6 +181,11 @@ def validate(path, b: float | None = None, k: list[float] | None = None, timeout
     found += checks.symmetry(base, outcomes["symmetry"], fmu)
     found.append(checks.steps(base, outcomes["steps"], fmu))
     found += checks.state(outcomes["state"]) if "state" in outcomes else checks.state_not_applicable(fmu)
+    if fmu.torques:  # an FMU with hinge-torque inputs: the driven runs
+        found.append(checks.torque_work(outcomes["driven/constant"], fmu, torques(fmu, TORQUE)))
+        found += checks.conservation(outcomes["driven/constant"], fmu, "constant torques")
+        found += checks.conservation(outcomes["driven/piecewise"], fmu, "piecewise-constant torques")
+        found.append(checks.input_timing(base, outcomes["driven/late"], fmu, LATE))
     for (pb, pk), stable in verdicts.items():
         found.append(checks.paper(outcomes[f"paper/b={pb:g}/k={pk:g}"], fmu, stable))
     found.append(checks.clean_exits(list(outcomes.values())))

@@ -23,6 +23,8 @@ FAULTS = {
         "            continue\n"),
     "too-loose integrator": (
         "simulate.py", "rtol=self.rtol, atol=ATOL_RATIO * self.rtol)", "rtol=1e-6, atol=1e-8)"),
+    "flipped hinge torque": ("dynamics.py", "force[3:] += tau", "force[3:] -= tau"),
+    "torque work not integrated": ("dynamics.py", "tau @ zeta[3:]  #", "0.0 * tau @ zeta[3:]  #"),
     "crash at exit": (  # right physics, but the host process dies after its work (as pythonfmu's binary did);
         # armed by ARM_CRASH in the environment, so that the build's own reference run of the FMU passes
         "__init__.py", "import os\n",
@@ -37,6 +39,8 @@ CAUGHT_BY = {
     "missing dM/dTheta term": "conservation: energy",
     "isolated-ellipse added mass": "linearised reference",
     "too-loose integrator": "conservation: energy",
+    "flipped hinge torque": "energy balance: constant torques",
+    "torque work not integrated": "conservation: energy E - W",
     "crash at exit": "the host process exits cleanly",
 }
 

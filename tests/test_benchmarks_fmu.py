@@ -55,7 +55,7 @@ def test_bench_swimmer2_T80(benchmark, fmus, which):
     from fmpy import simulate_fmu
 
     benchmark.group = "swimmer2-T80"
-    swimmer = Swimmer(0.1, [0.35])
+    swimmer = Swimmer(0.1, [0.35], torque=[0.0])  # the same system as the FMU (its torque input at 0)
     if which == "fmu":
         simulate_fmu(str(fmus[2]), stop_time=1.0, output_interval=0.01)  # warm: imports, surrogate
 

@@ -40,8 +40,9 @@ def model_description(path) -> ET.Element:
 
 def core_columns(n_links: int) -> list[str]:
     n = n_links - 1
-    columns = [c for c in CORE_COLUMNS if n or c != "V"]  # one link: no spring
-    return columns + [f"theta{i}" for i in range(1, n + 1)] + [f"dtheta{i}" for i in range(1, n + 1)]
+    columns = [c for c in CORE_COLUMNS if n or c != "V"]  # one link: no spring, no torque
+    return (columns + [f"theta{i}" for i in range(1, n + 1)] + [f"dtheta{i}" for i in range(1, n + 1)]
+            + (["W"] if n else []))
 
 
 def max_difference(result: dict, columns: dict, names) -> float:
@@ -76,23 +77,28 @@ def test_fmu_validates_and_declares_the_interface(fmus, n_links):
     assert float(experiment["stopTime"]) == 80 and float(experiment["stepSize"]) == 0.01
     variables = root.find("ModelVariables").findall("ScalarVariable")
     names = [v.get("name") for v in variables]
-    assert names == [v.name for v in interface.parameters(n_links)] + [v.name for v in interface.outputs(n_links)]
+    assert names == [v.name for v in interface.parameters(n_links) + interface.inputs(n_links)
+                     + interface.outputs(n_links)]
+    assert cs["canInterpolateInputs"] == "false"  # the torques are held over each step
     n = n_links - 1
     expected = {"b", "rtol", "x_start", "y_start", "beta_start", "u_start", "v_start", "Omega_start",
                 "x", "y", "beta", "u", "v", "Omega", "E", "T_body", "T_fluid", "px", "py", "h"}
     expected |= {f"{p}{i}{s}" for i in range(1, n + 1) for p, s in (("k", ""), ("theta", ""), ("dtheta", ""),
                                                                     ("theta", "_start"), ("dtheta", "_start"))}
     expected |= {f"link{j}_{q}" for j in range(n_links) for q in ("x", "y", "angle")}
-    expected |= {"l", "V"} if n else set()  # one link: no hinge, no spring
+    expected |= {"l", "V", "W"} | {f"tau{i}" for i in range(1, n + 1)} if n else set()  # one link: no hinge
     assert set(names) == expected | {"added_mass"}
     units = {u.get("name"): u.find("BaseUnit").attrib for u in root.find("UnitDefinitions")}
     assert units == {name: ({"rad": str(rad)} if rad else {}) for name, rad in interface.UNITS.items()}
-    declared = {v.name: v for v in interface.parameters(n_links) + interface.outputs(n_links)}
+    declared = {v.name: v for v in interface.parameters(n_links) + interface.inputs(n_links)
+                + interface.outputs(n_links)}
     for var in variables:
         name, real = var.get("name"), var.find("Real")
         assert len(var.get("description", "")) > 10, name
         if var.get("causality") == "parameter":
             assert var.get("variability") == "fixed" and var.get("initial") == "exact", name
+        elif var.get("causality") == "input":  # FMI: a start value, no initial attribute
+            assert var.get("initial") is None and float(var.find("Real").get("start")) == 0.0, name
         else:
             assert var.get("initial") == "calculated" and var.find("Real").get("start") is None, name
         if real is not None:
@@ -154,7 +160,7 @@ def test_swimmer2_agrees_with_the_core_over_the_default_experiment(fmus, tmp_pat
     """T = 80, step 0.01, rtol 1e-10, the paper's perturbation (the FMU's defaults)."""
     result, _ = run_scenario({"fmu": fmus[2]}, tmp_path)
     assert result["error"] is None and result["time"][-1] == 80.0 and len(result["time"]) == 8001
-    swimmer = Swimmer(0.1, [0.35])
+    swimmer = Swimmer(0.1, [0.35], torque=[0.0])  # (the FMU: its torque input held at 0)
     run = simulate(swimmer, swimmer.state(theta=[0.1]), 80.0, 0.01, 1e-10)
     assert np.array_equal(result["time"], run.t)
     assert max_difference(result, run.columns(), core_columns(2)) <= 1e-9
@@ -172,7 +178,7 @@ def test_swimmer1_and_swimmer3_agree_with_the_core(fmus, tmp_path, n_links, star
     result, _ = run_scenario({"fmu": fmus[n_links], "stop_time": 10, "start_values": {**parameters, **start}},
                              tmp_path)
     assert result["error"] is None
-    swimmer = Swimmer(b, k)
+    swimmer = Swimmer(b, k, torque=[0.0] * len(k) if k else None)  # (the FMU: torque inputs held at 0)
     n = n_links - 1
     y0 = swimmer.state(theta=[start.get(f"theta{i}_start", 0.0) for i in range(1, n + 1)],
                        dtheta=[start.get(f"dtheta{i}_start", 0.0) for i in range(1, n + 1)],
@@ -206,15 +212,15 @@ def test_link_outputs_draw_the_chain(fmus, tmp_path):
 def test_variable_communication_steps_continue_one_trajectory(fmus, tmp_path):
     """Steps 0.01 and 0.037 in turn: the same trajectory as the core's stepper sampled there."""
     result, _ = run_scenario({"fmu": fmus[2], "stop_time": 20, "steps": [0.01, 0.037]}, tmp_path)
-    swimmer = Swimmer(0.1, [0.35])
+    swimmer = Swimmer(0.1, [0.35], torque=[0.0])  # (the FMU: its torque input held at 0)
     stepper = Stepper(swimmer, swimmer.state(theta=[0.1]), 1e-10)
     times = result["time"]
-    states = np.array([stepper.advance(t) for t in times])
+    core = swimmer.layout.columns(np.array([stepper.advance(t) for t in times]))  # by name, not position
     theta = np.array(result["values"]["theta1"])
-    assert np.max(np.abs(theta - states[:, 3])) <= 1e-9
-    assert np.max(np.abs(np.array(result["values"]["x"]) - states[:, -3])) <= 1e-9
-    assert np.array_equal(theta, states[:, 3])  # to the last bit (README)
-    assert np.array_equal(result["values"]["x"], states[:, -3])
+    assert np.max(np.abs(theta - core["theta1"])) <= 1e-9
+    assert np.max(np.abs(np.array(result["values"]["x"]) - core["x"])) <= 1e-9
+    assert np.array_equal(theta, core["theta1"])  # to the last bit (README)
+    assert np.array_equal(result["values"]["x"], core["x"])
     # (the differences of communication points near t = 20 carry its rounding, ulp(20) = 3.6e-15)
     assert np.diff(times).min() > 0.009 and np.isclose(np.diff(times).max(), 0.037, rtol=0, atol=1e-14)
 
@@ -388,7 +394,7 @@ def test_after_errors_the_instance_can_be_reset_or_restored(fmus, tmp_path):
     out = json.loads(run.stdout.splitlines()[-1])  # (fmpy prints logged errors before)
     assert out["statuses"] == [3] * 21  # fmi2Error
     assert "error [swimmer.usage]: fmi2DoStep from t=1.0, but the FMU is at t=0.0" in run.stderr
-    swimmer = Swimmer(0.1, [0.35])
+    swimmer = Swimmer(0.1, [0.35], torque=[0.0])  # (the FMU: its torque input held at 0)
     expected = Stepper(swimmer, swimmer.state(theta=[0.1]), 1e-10).advance(1.0)[3]
     assert abs(out["theta1"] - expected) <= 1e-12
     assert out["theta1"] == expected  # to the last bit (README)

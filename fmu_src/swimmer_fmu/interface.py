@@ -79,6 +79,14 @@ def parameters(n_links: int) -> list[Variable]:
     return out
 
 
+def inputs(n_links: int) -> list[Variable]:
+    """Inputs of the ``n_links`` FMU: one hinge torque per hinge (none for one link), held constant
+    over each communication step (zero-order hold; ``canInterpolateInputs="false"``)."""
+    return [Variable(f"tau{i}", f"torque at hinge {i} on link {i} (its reaction on link {i - 1}); positive drives "
+                     f"theta{i} up; held over each communication step; in units of rho pi a^2 U^2", "rho.pi.a2.U2",
+                     0.0) for i in range(1, n_links)]
+
+
 def _output_description(name: str, n: int) -> str:
     """What the output ``name`` of a chain with ``n`` hinges means, and its unit in words."""
     stem = name.rstrip("0123456789")
@@ -94,20 +102,23 @@ def _output_description(name: str, n: int) -> str:
         "u": "velocity of link 0 along its major axis (body frame), in units of U",
         "v": "velocity of link 0 along its minor axis (body frame), in units of U",
         "Omega": "angular velocity of link 0, in units of U/a",
-        "E": "total energy " + ("T_body + T_fluid + V" if n else "T_body + T_fluid") + " (conserved)" + energy,
+        "E": ("total energy T_body + T_fluid + V (E - W is conserved)" if n
+              else "total energy T_body + T_fluid (conserved)") + energy,
         "T_body": "kinetic energy of the links" + energy,
         "T_fluid": "kinetic energy of the fluid (added mass)" + energy,
         "V": "elastic energy of the springs" + energy,
         "px": "x component of the total (body + fluid) linear momentum (conserved), in units of rho pi a^2 U",
         "py": "y component of the total linear momentum (conserved), in units of rho pi a^2 U",
         "h": "total angular momentum about the origin (conserved), in units of rho pi a^3 U",
+        "W": "work done by the hinge torques since the start (E - W is conserved)" + energy,
     }[name]
 
 
 def outputs(n_links: int) -> list[Variable]:
-    """Outputs of the ``n_links`` FMU: the state and the conserved quantities in the order of the
-    core's CSV columns (``swimmer.state.StateLayout``), then the links' poses."""
-    layout = StateLayout(n_links - 1)
+    """Outputs of the ``n_links`` FMU: the state (with the torques' work ``W`` for a chain) and the
+    conserved quantities in the order of the core's CSV columns (``swimmer.state.StateLayout``),
+    then the links' poses."""
+    layout = StateLayout(n_links - 1, work=n_links > 1)
     out = [Variable(name, _output_description(name, layout.n), unit(name))
            for name in layout.interface_names + layout.conserved_names]
     for j in range(n_links):

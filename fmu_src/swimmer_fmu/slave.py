@@ -47,7 +47,7 @@ from .interface import LOG_CATEGORIES, STEP_SIZE, STOP_TIME  # noqa: E402
 _MAX_AHEAD = 64  #: most communication points whose outputs one batch computes
 
 
-_STATE_FORMAT = 2  #: version of the FMU state's layout (a state of another layout is refused)
+_STATE_FORMAT = 3  #: version of the FMU state's layout (a state of another layout is refused)
 #: default wall-clock limit (s) of one fmi2DoStep (``$SWIMMER_FMU_STEP_SECONDS`` overrides): a step that
 #: uses it, or whose rate after 10 s says it would, ends with fmi2Error naming why it is slow
 #: (``swimmer.simulate.Watchdog``)
@@ -107,10 +107,12 @@ class SwimmerSlave(Fmi2Slave):
         self.description = (f"Elastic articulated swimmer of {n_links} rigid elliptic link(s) coasting in an "
                             "unbounded ideal fluid (Jing & Kanso 2012); nondimensional units (a, U, rho)")
         self._check_bundle()
-        self._interface = interface.parameters(n_links) + interface.outputs(n_links)
+        self._interface = interface.parameters(n_links) + interface.inputs(n_links) + interface.outputs(n_links)
         self._parameters = {v.name: v.start for v in interface.parameters(n_links)}
+        self._inputs = {v.name: v.start for v in interface.inputs(n_links)}  #: the hinge torques set by the host
+        self._applied: list[float] = []  #: the torques the integrator runs with (the inputs at the last step)
         self._output_names = [v.name for v in interface.outputs(n_links)]
-        self._layout = StateLayout(n_links - 1)
+        self._layout = StateLayout(n_links - 1, work=n_links > 1)
         self._values = [0.0] * len(self._output_names)
         self._ahead: dict[float, tuple[list, list]] = {}  # time -> (state, outputs) for coming steps
         self._start_time = 0.0
@@ -126,11 +128,16 @@ class SwimmerSlave(Fmi2Slave):
                 initial=Fmi2Initial.exact, description=var.description,
                 getter=lambda name=var.name: self._parameters[name],
                 setter=lambda value, name=var.name: self._set_parameter(name, value)))
+        for var in interface.inputs(n_links):
+            self.register_variable(Real(
+                var.name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                description=var.description, getter=lambda name=var.name: self._inputs[name],
+                setter=lambda value, name=var.name: self._set_input(name, value)))
         for i, var in enumerate(interface.outputs(n_links)):
             self.register_variable(Real(
                 var.name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated, description=var.description, getter=lambda i=i: self._output(i)))
-        self._first_output = len(self._parameters)  # value reference of the first output
+        self._first_output = len(self._parameters) + len(self._inputs)  # value reference of the first output
 
     # -- FMI calls ------------------------------------------------------------------------------
 
@@ -169,6 +176,8 @@ class SwimmerSlave(Fmi2Slave):
         if abs(current_time - stepper.t) > 1e-9 * max(1.0, abs(stepper.t)):
             self._fail("swimmer.usage", f"fmi2DoStep from t={current_time!r}, but the FMU is at t={stepper.t!r}; "
                        "go back with fmi2SetFMUstate or fmi2Reset", refused=True)
+        if list(self._inputs.values()) != self._applied:
+            stepper = self._hold_inputs()
         _FORWARD.running.append(self)  # (what _core_logs does, inlined: this runs at every step)
         stepper.watchdog = Watchdog(self._step_seconds, current_time, current_time + step_size)
         try:
@@ -238,7 +247,7 @@ class SwimmerSlave(Fmi2Slave):
 
     def _settable(self, vr: int, kind: type):
         var = self._variable(vr, kind)
-        if var.causality != Fmi2Causality.parameter:
+        if var.causality not in (Fmi2Causality.parameter, Fmi2Causality.input):
             self._fail("swimmer.usage", f"{var.name} is an output: it cannot be set", refused=True)
         return var
 
@@ -247,6 +256,7 @@ class SwimmerSlave(Fmi2Slave):
                 "parameters": dict(self._parameters), "start_time": self._start_time,
                 "initialised": self._initialised,
                 "stepper": None if self._stepper is None else self._stepper.snapshot(),
+                "inputs": dict(self._inputs), "applied": list(self._applied),
                 "outputs": [float(v) for v in self._values],
                 "ahead": [[t, state, values] for t, (state, values) in self._ahead.items()]}
 
@@ -254,10 +264,11 @@ class SwimmerSlave(Fmi2Slave):
         self._check_state(state)
         state = json.loads(json.dumps(state))  # a copy: the host may set the same state again
         self._parameters = state["parameters"]
+        self._inputs = state["inputs"]
         self._start_time = state["start_time"]
         self._stepper = None
         if state["stepper"] is not None:
-            self._start()
+            self._start(state["applied"])
             self._stepper.restore(state["stepper"])
         self._values = state["outputs"]  # as they were (computed one by one or in a batch)
         self._ahead = {t: (row, values) for t, row, values in state["ahead"]}
@@ -274,8 +285,9 @@ class SwimmerSlave(Fmi2Slave):
         if state.get("core") != _LOADED["swimmer"][1]:
             self._fail("swimmer.usage", f"this FMU state was saved by {name} built from another version of the "
                        "physics core: it would not continue the same trajectory", refused=True)
-        missing = {"parameters", "start_time", "initialised", "stepper", "outputs", "ahead"} - set(state)
-        if missing or set(state["parameters"]) != set(self._parameters):
+        missing = {"parameters", "inputs", "applied", "start_time", "initialised", "stepper", "outputs",
+                   "ahead"} - set(state)
+        if missing or set(state["parameters"]) != set(self._parameters) or set(state["inputs"]) != set(self._inputs):
             self._fail("swimmer.usage", f"this FMU state of {name} is incomplete "
                        f"(lacks {sorted(missing) or 'parameters'})", refused=True)
         if state["stepper"] is not None:
@@ -332,8 +344,30 @@ class SwimmerSlave(Fmi2Slave):
         self._parameters[name] = value if isinstance(self._parameters[name], str) else float(value)
         self._stepper = None  # outputs follow the parameters until initialisation ends
 
-    def _start(self) -> None:
-        """Build the swimmer and its integrator from the parameters (checks every one of them)."""
+    def _set_input(self, name: str, value: float) -> None:
+        value = float(value)
+        if not math.isfinite(value):
+            self._fail("swimmer.parameter", f"input {name} (hinge torque) must be a finite real number, got {value!r}",
+                       refused=True)
+        self._inputs[name] = value  # takes effect at the next fmi2DoStep (zero-order hold)
+
+    def _hold_inputs(self) -> Stepper:
+        """Restart the integrator where it is, with the torques set since the last step: a change of
+        the inputs takes effect exactly at the step's start, and outputs computed ahead are dropped."""
+        stepper = self._stepper
+        self._swimmer.torque = np.array(list(self._inputs.values()))
+        self._applied = list(self._inputs.values())
+        try:
+            with self._core_logs():
+                self._stepper = Stepper(self._swimmer, stepper.y, stepper.rtol, stepper.t)
+        except SimulationError as err:
+            self._fail("swimmer.integrator", str(err))
+        self._ahead = {}
+        return self._stepper
+
+    def _start(self, torque: list[float] | None = None) -> None:
+        """Build the swimmer and its integrator from the parameters (checks every one of them), with
+        the hinge torques ``torque`` (default: the inputs)."""
         p, n = self._parameters, self.N_LINKS - 1
         for name, value in p.items():
             if not isinstance(value, str) and not math.isfinite(value):
@@ -341,8 +375,9 @@ class SwimmerSlave(Fmi2Slave):
                            f"invalid parameters: {name} must be a finite real number, got {value!r}")
         try:
             with self._core_logs(logging.INFO):
+                torque = list(self._inputs.values()) if torque is None else torque
                 model = Swimmer(p["b"], [p[f"k{i}"] for i in range(1, n + 1)], p.get("l", defaults.L),
-                                method=p["added_mass"])
+                                method=p["added_mass"], torque=torque if n else None)
                 y0 = model.state(theta=[p[f"theta{i}_start"] for i in range(1, n + 1)],
                                  dtheta=[p[f"dtheta{i}_start"] for i in range(1, n + 1)],
                                  u=p["u_start"], v=p["v_start"], omega=p["Omega_start"],
@@ -352,7 +387,7 @@ class SwimmerSlave(Fmi2Slave):
             self._fail("swimmer.parameter", f"invalid parameters: {err}")
         except SimulationError as err:
             self._fail("swimmer.integrator", str(err))
-        self._swimmer, self._stepper = model, stepper
+        self._swimmer, self._stepper, self._applied = model, stepper, list(torque)
         self.log(f"physics core swimmer {swimmer.__version__} from {_LOADED['swimmer'][0]}; {model.n + 1} link(s), "
                  f"b={model.b:g}, l={model.l:g}, k={model.k.tolist()}, added mass {p['added_mass']}, "
                  f"rtol={p['rtol']:g}", Fmi2Status.ok, "swimmer.info")
