@@ -151,22 +151,17 @@ def _incomplete(name: str, outcome: Outcome, threshold: str) -> Check:
     return Check(name, outcome.scenario.name, None, threshold, False, f"run did not complete: {outcome.problem()}")
 
 
-def driven(outcome: Outcome) -> bool:
-    """Whether the run records the hinge torques' work ``W`` (an FMU with torque inputs)."""
-    return "W" in outcome.result["values"]
-
-
 def drifts(outcome: Outcome, fmu: SwimmerFMU) -> dict[str, float]:
-    """Largest relative drifts of ``E`` (of ``E - W`` where the torques' work ``W`` is recorded:
-    what torques leave conserved; ``W = 0`` without them), ``p`` and ``h`` over the run (see the
-    module docstring), by the core's definition (``swimmer.simulate.drift``)."""
-    energy = outcome["E"] - outcome["W"] if driven(outcome) else outcome["E"]
+    """Largest relative drifts of ``E`` (of ``E - W`` in a run driven by hinge torques, ``W`` their
+    work: what torques leave conserved), ``p`` and ``h`` over the run (see the module docstring),
+    by the core's definition (``swimmer.simulate.drift``)."""
+    energy = outcome["E"] - outcome["W"] if outcome.scenario.driven else outcome["E"]
     return drift(energy, outcome["px"], outcome["py"], outcome["h"], body_length(fmu.n_links, fmu.l))
 
 
 def conservation(outcome: Outcome, fmu: SwimmerFMU, label: str) -> list[Check]:
     """Energy (``E - W`` for a run driven by torques), linear and angular momentum drift of one run."""
-    names = {"E": "energy E - W" if outcome.scenario.name.startswith("driven/") else "energy E",
+    names = {"E": "energy E - W" if outcome.scenario.driven else "energy E",
              "p": "linear momentum (px, py)", "h": "angular momentum h"}
     threshold = f"<= {DRIFT:g}"
     if not outcome.ok:

@@ -160,7 +160,7 @@ def inspect_fmu(path: str | Path) -> SwimmerFMU:
     n = hinges(variables)
     start = variables["l"].start if n else None  # (one link: l plays no part)
     cs = md.coSimulation
-    torques = tuple(f"tau{i}" for i in range(1, n + 1))
-    declared = torques if all(name in variables and variables[name].causality == "input" for name in torques) else ()
+    torques = tuple(f"tau{i}" for i in range(1, n + 1))  # (none for one link)
+    declared = all(name in variables and variables[name].causality == "input" for name in torques)
     return SwimmerFMU(path, md.modelName, n + 1, float(start) if start is not None else L, md.guid or "",
-                      bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate), declared if n else ())
+                      bool(cs.canGetAndSetFMUstate), bool(cs.canSerializeFMUstate), torques if declared else ())

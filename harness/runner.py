@@ -166,11 +166,11 @@ class Session:
 
     def run(self, fmu, points: list[float], recording: Recording) -> None:
         """Step ``fmu`` through ``points`` (it must be at ``points[0]``), recording after each step."""
-        get = fmu.getReal
+        get, held = fmu.getReal, None
         recording.time.append(points[0])
         recording.rows.append(self._call("fmi2GetReal", points[0], get, self.output_refs))
         for t, t_next in zip(points[:-1], points[1:], strict=True):
-            self._set_inputs(fmu, t)
+            held = self._set_inputs(fmu, t, held)
             self._call("fmi2DoStep", t, fmu.doStep, t, t_next - t)
             recording.time.append(t_next)
             recording.rows.append(self._call("fmi2GetReal", t_next, get, self.output_refs))
@@ -178,17 +178,19 @@ class Session:
                 raise CallFailed("deadline", f"stopped at t={t_next:g}: the run took longer than its "
                                  f"{self.deadline:g} s", t_next)
 
-    def _set_inputs(self, fmu, t: float) -> None:
-        """Set the scheduled inputs to their values at ``t`` (nothing before the first entry)."""
+    def _set_inputs(self, fmu, t: float, held: dict | None) -> dict | None:
+        """Set the scheduled inputs to their values at ``t`` (nothing before the first entry), unless
+        they are those ``held`` since the last step; return the values now held."""
         values: dict = {}
         for when, entry in self.schedule:
             if when > t + 1e-12 * max(1.0, abs(t)):
                 break
             values.update(entry)
-        if values:
+        if values and values != held:
             names = list(values)
             self._call("fmi2SetReal inputs", t, fmu.setReal, [self.vars[n].valueReference for n in names],
                        [float(values[n]) for n in names])
+        return values or held
 
     def close(self) -> None:
         shutil.rmtree(self.unzipdir, ignore_errors=True)

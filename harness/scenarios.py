@@ -76,6 +76,7 @@ class Scenario:
     save_at: float | None = None
     outputs: tuple | None = None
     inputs: tuple = ()  #: the runner's input schedule, ``((time, {name: value}), ..)``
+    driven: bool = False  #: driven by hinge torques (start values or ``inputs``): ``E - W`` is what it conserves
 
     def spec(self, fmu: SwimmerFMU) -> dict:
         spec = {"fmu": str(fmu.path), "start_values": self.start_values, "stop_time": self.stop_time,
@@ -191,9 +192,9 @@ def driven_scenarios(fmu: SwimmerFMU, base: dict) -> list[Scenario]:
     if not fmu.torques:
         return []
     schedule = tuple((t, torques(fmu, scale)) for t, scale in zip(SWITCHES, SWITCH_TORQUES, strict=True))
-    return [Scenario("driven/constant", {**base, **torques(fmu, TORQUE)}),
-            Scenario("driven/piecewise", base, inputs=schedule),
-            Scenario("driven/late", base, inputs=((LATE, torques(fmu, TORQUE)),))]
+    return [Scenario("driven/constant", {**base, **torques(fmu, TORQUE)}, driven=True),
+            Scenario("driven/piecewise", base, inputs=schedule, driven=True),
+            Scenario("driven/late", base, inputs=((LATE, torques(fmu, TORQUE)),), driven=True)]
 
 
 def linear_prefix(b: float, k: list[float], requested: bool = True) -> str:

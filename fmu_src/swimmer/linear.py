@@ -208,23 +208,25 @@ def jacobian_parts(data: CoastData) -> tuple[np.ndarray, np.ndarray]:
     A0[np.ix_(zeta_cols, zeta_cols)] = Minv @ force_zeta
     A0[np.ix_(zeta_cols, np.arange(3, n + 3))] = Minv @ force_theta
     A0[np.arange(3, n + 3), np.arange(n + 3, 2 * n + 3)] = 1.0  # dtheta/dt = thetadot
-    Ak = np.zeros((n, size, size))
+    return A0, _hinge_force_parts(Minv, n, first_column=3)
+
+
+def _hinge_force_parts(Minv: np.ndarray, n: int, first_column: int) -> np.ndarray:
+    """The parts of ``A`` that a generalised force ``-c_i x_i`` at each hinge adds, per unit ``c_i``,
+    shape ``(n, 2n+3, 2n+3)``: column ``-M(0)^-1 e_{3+i}`` in the ``zeta`` rows, at the state's
+    column of ``x_i``, which is ``first_column + i`` (3 for ``theta``, ``n + 3`` for ``thetadot``)."""
+    size = 2 * n + 3
+    zeta_cols = np.r_[0:3, n + 3 : size]
+    parts = np.zeros((n, size, size))
     for i in range(n):
-        Ak[i][np.ix_(zeta_cols, [3 + i])] = -Minv[:, [3 + i]]
-    return A0, Ak
+        parts[i][np.ix_(zeta_cols, [first_column + i])] = -Minv[:, [3 + i]]
+    return parts
 
 
 def damping_parts(data: CoastData) -> np.ndarray:
     """``D``, shape ``(n, 2n+3, 2n+3)``: hinge damping torques ``tau_i = -c_i thetadot_i`` add
     ``sum_i c_i D[i]`` to ``A`` (the ``thetadot_i`` column of ``-M(0)^-1`` in the ``zeta`` rows)."""
-    n = data.n
-    size = 2 * n + 3
-    Minv = np.linalg.inv(data.M)
-    zeta_cols = np.r_[0:3, n + 3 : 2 * n + 3]
-    D = np.zeros((n, size, size))
-    for i in range(n):
-        D[i][np.ix_(zeta_cols, [n + 3 + i])] = -Minv[:, [3 + i]]
-    return D
+    return _hinge_force_parts(np.linalg.inv(data.M), data.n, first_column=data.n + 3)
 
 
 def jacobian(data: CoastData, k, damping=None) -> np.ndarray:

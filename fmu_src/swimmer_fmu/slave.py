@@ -355,8 +355,8 @@ class SwimmerSlave(Fmi2Slave):
         """Restart the integrator where it is, with the torques set since the last step: a change of
         the inputs takes effect exactly at the step's start, and outputs computed ahead are dropped."""
         stepper = self._stepper
-        self._swimmer.torque = np.array(list(self._inputs.values()))
         self._applied = list(self._inputs.values())
+        self._swimmer.torque = np.array(self._applied)
         try:
             with self._core_logs():
                 self._stepper = Stepper(self._swimmer, stepper.y, stepper.rtol, stepper.t)
