@@ -1,6 +1,10 @@
 """The ``harness`` command.
 
     harness validate FMU [FMU ..] [--b B] [--k K ..] [--json REPORT] [--html DIR] [--timeout S]
+    harness cosim SSP --master fmpy|libcosim --out DIR [--stop-time T] [--step H] [--set C.NAME=V ..]
+
+``harness cosim`` runs a coupled system (``harness.cosim``, whose docstring and ``--help`` say
+more) in a fresh process, where no swimmer code is loaded before the FMUs' own.
 
 Before any work it refuses a file given twice and checks that every output path can be written
 (its folder exists or can be created, and a file can be made in it). With several FMUs the HTML
@@ -19,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -52,6 +57,8 @@ def _parser() -> argparse.ArgumentParser:
                         "(default 60; a correct run takes 1 to 5 s)")
     v.add_argument("--workers", type=int, default=2, help="scenarios run at once (default 2)")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
+    sub.add_parser("cosim", add_help=False, help="run a coupled system of FMUs (an SSP file) with fmpy or "
+                   "libcosim: harness cosim --help")
     return parser
 
 
@@ -77,6 +84,9 @@ def repeated_fmu(paths: list[Path]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["cosim"]:
+        return subprocess.run([sys.executable, "-m", "harness.cosim", *argv[1:]]).returncode
     args = _parser().parse_args(argv)
     if args.timeout <= 0 or args.workers < 1:
         return _error("--timeout must be > 0 and --workers >= 1")

@@ -40,7 +40,7 @@ from pathlib import Path
 from swimmer.defaults import MAX_LINKS
 from swimmer.params import check_n_links
 
-from . import interface, runtime
+from . import interface, runtime, system
 
 ADAPTER = Path(__file__).resolve().parent
 CORE = ADAPTER.parent / "swimmer"
@@ -58,6 +58,18 @@ from swimmer_fmu.slave import SwimmerSlave  # noqa: E402
 
 
 class {name}(SwimmerSlave):
+    N_LINKS = {n}
+'''
+
+CONTROLLER_SCRIPT = '''"""{name}: hinge controller of the {n}-link swimmer, FMI 2.0 (made by swimmer_fmu.build)."""
+from swimmer_fmu.runtime import require
+
+require("{name}")  # a missing numpy, scipy or pythonfmu is one clear message
+
+from swimmer_fmu.controller import ControllerSlave  # noqa: E402
+
+
+class {name}(ControllerSlave):
     N_LINKS = {n}
 '''
 
@@ -83,27 +95,50 @@ def model_name(n_links: int) -> str:
     return f"Swimmer{check_n_links(n_links)}"
 
 
+def controller_name(n_links: int) -> str:
+    """The hinge controller's model name and identifier: ``Controller<N>`` (a chain: 2 links or more)."""
+    n = check_n_links(n_links)
+    if n < 2:
+        raise ValueError(f"a hinge controller needs a chain: 2 to {MAX_LINKS} links, got {n}")
+    return f"Controller{n}"
+
+
 def documentation(n_links: int) -> str:
-    """``documentation/index.html``: what the FMU computes, its variables, and what it needs to run."""
-    rows = "\n".join(
-        f"<tr><td><code>{v.name}</code></td><td>{kind}</td><td>{_start(v.start)}</td>"
-        f"<td>{html.escape(v.unit or '')}</td><td>{_range(v)}</td><td>{html.escape(v.description)}</td></tr>"
-        for kind, table in (("parameter", interface.parameters(n_links)), ("output", interface.outputs(n_links)))
-        for v in table)
-    categories = "\n".join(f"<li><code>{name}</code>: {html.escape(text)}</li>"
-                           for name, text in interface.LOG_CATEGORIES.items())
-    python = runtime.describe()
+    """``documentation/index.html`` of ``Swimmer<N>``: what it computes, its variables, what it needs to run."""
     name = model_name(n_links)
     text = Path(__file__).with_name("documentation.html").read_text()
     drop, keep = ("rigid", "chain") if n_links > 1 else ("chain", "rigid")  # a chain, or one rigid ellipse
     text = re.sub(f"<!--{drop}-->.*?<!--/{drop}-->", "", text, flags=re.S)
     text = text.replace(f"<!--{keep}-->", "").replace(f"<!--/{keep}-->", "")
+    tables = (("parameter", interface.parameters(n_links)), ("input", interface.inputs(n_links)),
+              ("output", interface.outputs(n_links)))
+    return _fill(text, name, n_links, tables, interface.LOG_CATEGORIES).replace(
+        "{reference_command}", html.escape(REFERENCE_COMMAND.format(name=name)))
+
+
+def controller_documentation(n_links: int) -> str:
+    """``documentation/index.html`` of ``Controller<N>``: its law, behaviour and variables."""
+    from .controller import LOG_CATEGORIES
+
+    tables = (("parameter", interface.controller_parameters(n_links)), ("input", interface.controller_inputs(n_links)),
+              ("output", interface.controller_outputs(n_links)))
+    text = Path(__file__).with_name("controller_documentation.html").read_text()
+    return _fill(text, controller_name(n_links), n_links, tables, LOG_CATEGORIES)
+
+
+def _fill(text: str, name: str, n_links: int, tables, categories: dict) -> str:
+    """Fill a documentation template's common fields: the name, links, Python, variables and log categories."""
+    rows = "\n".join(
+        f"<tr><td><code>{v.name}</code></td><td>{kind}</td><td>{_start(v.start)}</td>"
+        f"<td>{html.escape(v.unit or '')}</td><td>{_range(v)}</td><td>{html.escape(v.description)}</td></tr>"
+        for kind, table in tables for v in table)
+    listed = "\n".join(f"<li><code>{key}</code>: {html.escape(value)}</li>" for key, value in categories.items())
+    python = runtime.describe()
     return (text
             .replace("{name}", name).replace("{n_links}", str(n_links))
             .replace("{python}", html.escape(python["python"]))
             .replace("{python_version}", python["python_version"])
-            .replace("{reference_command}", html.escape(REFERENCE_COMMAND.format(name=name)))
-            .replace("{variables}", rows).replace("{categories}", categories))
+            .replace("{variables}", rows).replace("{categories}", listed))
 
 
 def _start(value) -> str:
@@ -135,14 +170,14 @@ def _python_env(resources: Path) -> dict:
     return dict(os.environ, PYTHONPATH=os.pathsep.join([str(resources), os.environ.get("PYTHONPATH", "")]))
 
 
-def _stage(root: Path, n_links: int, core: Path) -> str:
-    """Lay out the FMU's files under ``root``; return the GUID."""
-    name = model_name(n_links)
+def _stage(root: Path, name: str, script: str, page: str, core: Path) -> str:
+    """Lay out the files of the FMU ``name`` under ``root``: the packages, its slave module ``script``,
+    the binaries, the model description and the documentation ``page``; return the GUID."""
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "native")
     resources = root / "resources"
     shutil.copytree(core, resources / "swimmer", ignore=ignore)
     shutil.copytree(ADAPTER, resources / "swimmer_fmu", ignore=ignore)
-    (resources / f"{name}.py").write_text(SCRIPT.format(name=name, n=n_links))
+    (resources / f"{name}.py").write_text(script)
     binaries = root / "binaries" / PLATFORM
     binaries.mkdir(parents=True)
     _compile(NATIVE / "loader.c", binaries / f"{name}.so")
@@ -160,7 +195,7 @@ def _stage(root: Path, n_links: int, core: Path) -> str:
         f"model={name}\nguid={guid}\n" + "".join(f"{key}={value}\n" for key, value in python.items()))
     docs = root / "documentation"
     docs.mkdir()
-    (docs / "index.html").write_text(documentation(n_links))
+    (docs / "index.html").write_text(page)
     shutil.copy(ADAPTER.parent.parent / "LICENSE", docs / "LICENSE.txt")
     return guid
 
@@ -213,7 +248,7 @@ def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None =
     target = dest / f"{name}.fmu"
     with tempfile.TemporaryDirectory(prefix="swimmer_fmu_build_") as tmp:
         root = Path(tmp) / "fmu"
-        _stage(root, n_links, core)
+        _stage(root, name, SCRIPT.format(name=name, n=n_links), documentation(n_links), core)
         if reference:
             draft = Path(tmp) / f"{name}.fmu"
             _zip(root, draft)
@@ -224,16 +259,41 @@ def build_fmu(n_links: int, dest: str | Path = "dist", core: str | Path | None =
     return target
 
 
+def build_controller(n_links: int, dest: str | Path = "dist") -> Path:
+    """Build ``dest/Controller<n_links>.fmu``, the hinge controller of an ``n_links`` chain, and return its path."""
+    name = controller_name(n_links)
+    dest = Path(dest).resolve()
+    dest.mkdir(parents=True, exist_ok=True)
+    target = dest / f"{name}.fmu"
+    with tempfile.TemporaryDirectory(prefix="swimmer_fmu_build_") as tmp:
+        root = Path(tmp) / "fmu"
+        _stage(root, name, CONTROLLER_SCRIPT.format(name=name, n=n_links), controller_documentation(n_links), CORE)
+        part = dest / f".{name}.fmu.part"
+        _zip(root, part)
+        os.replace(part, target)
+    return target
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m swimmer_fmu.build", description=__doc__.split("\n\n")[0])
     parser.add_argument("--links", type=int, nargs="+", default=[1, 2, 3],
                         help=f"link counts to build, each in 1..{MAX_LINKS} (default: 1 2 3)")
+    parser.add_argument("--controllers", type=int, nargs="*", default=[],
+                        help=f"also build the hinge controllers ControllerN for these link counts (2..{MAX_LINKS})")
+    parser.add_argument("--systems", type=int, nargs="*", default=[],
+                        help="also write ActiveSwimmerN.ssp (SwimmerN with ControllerN) for these link counts; "
+                             "both FMUs are built too")
     parser.add_argument("--dest", default="dist", help="output folder (default: dist)")
     parser.add_argument("--core", default=None, help="build from this copy of the swimmer package instead")
     args = parser.parse_args(argv)
     try:
-        for n in args.links:
-            print(build_fmu(n, args.dest, args.core))
+        swimmers = {n: build_fmu(n, args.dest, args.core) for n in dict.fromkeys(args.links + args.systems)}
+        controllers = {n: build_controller(n, args.dest) for n in dict.fromkeys(args.controllers + args.systems)}
+        for path in [*swimmers.values(), *controllers.values()]:
+            print(path)
+        for n in args.systems:
+            print(system.write_ssp(Path(args.dest).resolve() / f"ActiveSwimmer{n}.ssp", swimmers[n], controllers[n],
+                                   n))
     except (ValueError, RuntimeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -31,7 +31,8 @@ UNITS = {
     "rho.pi.a2.U2": 0,         # energy per unit depth
     "rho.pi.a2.U": 0,          # linear momentum per unit depth
     "rho.pi.a3.U": 0,          # angular momentum per unit depth
-    "rho.pi.a2.U2/rad": -1,    # torsional stiffness
+    "rho.pi.a2.U2/rad": -1,    # torsional stiffness; proportional gain
+    "rho.pi.a3.U/rad": -1,     # torque per angular velocity: derivative gain
 }
 
 
@@ -128,6 +129,39 @@ def outputs(n_links: int) -> list[Variable]:
             Variable(f"link{j}_angle", f"angle of link {j}'s major axis to the x axis, rad", "rad"),
         ]
     return out
+
+
+def controller_parameters(n_links: int) -> list[Variable]:
+    """Parameters of the hinge controller of an ``n_links`` chain (the law of ``swimmer.control``),
+    all tunable: a new value acts on the outputs from then on."""
+    gain, rate_gain = "rho.pi.a2.U2/rad", "rho.pi.a3.U/rad"
+    out = [Variable("Kp", "proportional gain: tau_i = -Kp (theta_i - theta_ref_i) - ..., in units of rho pi a^2 U^2 "
+                    "per rad", gain, 0.0),
+           Variable("Kd", "derivative gain: tau_i = ... - Kd dtheta_i - ..., in units of rho pi a^3 U per rad",
+                    rate_gain, 0.0),
+           Variable("Kbeta", "heading gain: tau_i = ... - Kbeta (beta - beta_ref) - ..., the same at every hinge, in "
+                    "units of rho pi a^2 U^2 per rad", gain, 0.0),
+           Variable("KOmega", "turn-rate gain: tau_i = ... - KOmega Omega, the same at every hinge, in units of "
+                    "rho pi a^3 U per rad", rate_gain, 0.0),
+           Variable("beta_ref", "heading to hold (link 0's angle to the x axis), rad", "rad", 0.0)]
+    out += [Variable(f"theta_ref{i}", f"angle to hold at hinge {i}, rad", "rad", 0.0) for i in range(1, n_links)]
+    return out
+
+
+def controller_inputs(n_links: int) -> list[Variable]:
+    """Inputs of the hinge controller: what it measures of the swimmer (connect the swimmer's
+    outputs of the same names)."""
+    out = [Variable(f"theta{i}", f"angle of hinge {i}, rad", "rad", 0.0) for i in range(1, n_links)]
+    out += [Variable(f"dtheta{i}", f"rate of hinge {i}, in units of U/a", "rad.U/a", 0.0) for i in range(1, n_links)]
+    out += [Variable("beta", "angle of link 0's major axis to the x axis, rad", "rad", 0.0),
+            Variable("Omega", "angular velocity of link 0, in units of U/a", "rad.U/a", 0.0)]
+    return out
+
+
+def controller_outputs(n_links: int) -> list[Variable]:
+    """Outputs of the hinge controller: the torques (connect them to the swimmer's inputs)."""
+    return [Variable(f"tau{i}", f"torque at hinge {i} (the law of the parameters, from the inputs as they are "
+                     "now), in units of rho pi a^2 U^2", "rho.pi.a2.U2") for i in range(1, n_links)]
 
 
 LOG_CATEGORIES = {

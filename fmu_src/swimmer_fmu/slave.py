@@ -23,9 +23,7 @@ import json
 import logging
 import math
 import os
-import sys
 from contextlib import contextmanager
-from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, where the host has not loaded it yet
 
@@ -35,13 +33,13 @@ from pythonfmu.enums import Fmi2Status  # noqa: E402
 
 import swimmer  # noqa: E402
 from swimmer import defaults, solver_state  # noqa: E402
-from swimmer.cache import tree_digest  # noqa: E402
 from swimmer.dynamics import Swimmer  # noqa: E402
 from swimmer.geometry import link_poses  # noqa: E402
 from swimmer.simulate import SimulationError, Stepper, Watchdog  # noqa: E402
 from swimmer.state import StateLayout  # noqa: E402
 
 from . import interface  # noqa: E402
+from .base import _LOADED, CheckedSlave  # noqa: E402
 from .interface import LOG_CATEGORIES, STEP_SIZE, STOP_TIME  # noqa: E402
 
 _MAX_AHEAD = 64  #: most communication points whose outputs one batch computes
@@ -52,21 +50,6 @@ _STATE_FORMAT = 3  #: version of the FMU state's layout (a state of another layo
 #: uses it, or whose rate after 10 s says it would, ends with fmi2Error naming why it is slow
 #: (``swimmer.simulate.Watchdog``)
 STEP_SECONDS = 600.0
-
-
-class SwimmerFMUError(RuntimeError):
-    """A failed FMI call. ``category`` is its log category; ``refused`` says the call was refused and
-    changed nothing (the bridge then leaves the instance in its FMI state)."""
-
-    def __init__(self, category: str, message: str, refused: bool = False):
-        super().__init__(message)
-        self.category, self.refused = category, refused
-
-
-# the code this process runs, fingerprinted when it was imported (its folder may since have been
-# deleted: fmpy extracts an FMU to a temporary folder and removes it after each simulate_fmu)
-_LOADED = {package.__name__: (Path(package.__file__).parent, tree_digest(Path(package.__file__).parent))
-           for package in (swimmer, sys.modules[__package__])}
 
 
 class _ForwardToFMU(logging.Handler):
@@ -87,7 +70,7 @@ _FORWARD = _ForwardToFMU()
 logging.getLogger("swimmer").addHandler(_FORWARD)
 
 
-class SwimmerSlave(Fmi2Slave):
+class SwimmerSlave(CheckedSlave):
     """The swimmer as an FMI 2.0 co-simulation slave; subclasses set ``N_LINKS``.
 
     Variables are those of ``interface.parameters`` and ``interface.outputs``: all parameters are
@@ -212,45 +195,6 @@ class SwimmerSlave(Fmi2Slave):
             return [values[vr - first] for vr in vrs]
         return [float(self._variable(vr, Real).getter()) for vr in vrs]
 
-    def get_string(self, vrs: list[int]) -> list[str]:
-        return [str(self._variable(vr, String).getter()) for vr in vrs]
-
-    def get_integer(self, vrs: list[int]) -> list[int]:
-        return [self._variable(vr, None) for vr in vrs]  # there are none: refused
-
-    get_boolean = get_integer
-
-    def set_real(self, vrs: list[int], values: list[float]) -> None:
-        for vr, value in zip(vrs, values, strict=True):
-            self._settable(vr, Real).setter(value)
-
-    def set_string(self, vrs: list[int], values: list[str]) -> None:
-        for vr, value in zip(vrs, values, strict=True):
-            self._settable(vr, String).setter(value)
-
-    def set_integer(self, vrs: list[int], values: list) -> None:
-        for vr in vrs:
-            self._variable(vr, None)  # there are none: refused
-
-    set_boolean = set_integer
-
-    def _variable(self, vr: int, kind: type | None):
-        """The variable with value reference ``vr``, which must be of ``kind`` (refused otherwise)."""
-        var = self.vars.get(vr)
-        if var is None:
-            self._fail("swimmer.usage", f"value reference {vr} is not a variable of {type(self).__name__} "
-                       f"(its value references are 0 to {len(self.vars) - 1})", refused=True)
-        if kind is None or not isinstance(var, kind):
-            self._fail("swimmer.usage", f"value reference {vr} is {var.name}, a {type(var).__name__} variable, not "
-                       f"{'an Integer or Boolean' if kind is None else 'a ' + kind.__name__}", refused=True)
-        return var
-
-    def _settable(self, vr: int, kind: type):
-        var = self._variable(vr, kind)
-        if var.causality not in (Fmi2Causality.parameter, Fmi2Causality.input):
-            self._fail("swimmer.usage", f"{var.name} is an output: it cannot be set", refused=True)
-        return var
-
     def _get_fmu_state(self) -> dict:
         return {"format": _STATE_FORMAT, "model": type(self).__name__, "core": _LOADED["swimmer"][1],
                 "parameters": dict(self._parameters), "start_time": self._start_time,
@@ -295,45 +239,6 @@ class SwimmerSlave(Fmi2Slave):
             reason = solver_state.mismatch(snapshot, float(state["parameters"]["rtol"]))
             if reason:
                 self._fail("swimmer.usage", f"this FMU state of {name} cannot be restored: {reason}", refused=True)
-
-    @staticmethod
-    def _fmu_state_to_bytes(state: dict) -> bytes:
-        return json.dumps(state, allow_nan=False).encode()  # floats as repr: exact on the way back
-
-    @classmethod
-    def _fmu_state_from_bytes(cls, data: bytes) -> dict:
-        try:
-            return json.loads(data.decode())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise SwimmerFMUError("swimmer.usage", f"the serialized FMU state is corrupt or truncated "
-                                  f"({len(data)} bytes): {err}", refused=True) from None
-
-    def to_xml(self, model_options=None):
-        """pythonfmu's model description with what it leaves out: ``UnitDefinitions``, a ``unit``
-        on every real variable, ``min``/``max`` on parameters (what ``swimmer.params`` enforces),
-        and ``ModelStructure/InitialUnknowns`` (every output is calculated from the parameters)."""
-        root = super().to_xml(model_options or {})
-        units = root.makeelement("UnitDefinitions", {})
-        for name, rad in interface.UNITS.items():
-            unit = units.makeelement("Unit", {"name": name})
-            unit.append(unit.makeelement("BaseUnit", {"rad": str(rad)} if rad else {}))
-            units.append(unit)
-        root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
-        declared = {v.name: v for v in self._interface}
-        for element in root.find("ModelVariables"):
-            var, real = declared[element.get("name")], element.find("Real")
-            if real is not None:
-                real.set("unit", var.unit)
-                for bound in ("min", "max"):
-                    if getattr(var, bound) is not None:
-                        real.set(bound, repr(getattr(var, bound)))
-        structure = root.find("ModelStructure")
-        unknowns = structure.makeelement("InitialUnknowns", {})
-        for index, var in enumerate(self.vars.values(), start=1):
-            if var.causality == Fmi2Causality.output:
-                unknowns.append(unknowns.makeelement("Unknown", {"index": str(index)}))
-        structure.append(unknowns)
-        return root
 
     # -- the model ------------------------------------------------------------------------------
 
@@ -444,11 +349,6 @@ class SwimmerSlave(Fmi2Slave):
 
     # -- errors and logs ------------------------------------------------------------------------
 
-    @staticmethod
-    def _fail(category: str, message: str, refused: bool = False):
-        """Raise ``SwimmerFMUError``: the bridge logs ``message`` in ``category`` and prints it (module notes)."""
-        raise SwimmerFMUError(category, message, refused)
-
     @contextmanager
     def _core_logs(self, level: int | None = None):
         """Forward the core's log records to this slave's FMU log while the core runs; ``level``
@@ -464,29 +364,3 @@ class SwimmerSlave(Fmi2Slave):
             _FORWARD.running.pop()
             if level is not None:
                 core.setLevel(saved)
-
-    def _check_bundle(self) -> None:
-        """Refuse to run with another FMU's copy of the packages.
-
-        Inside one Python host all FMUs share ``sys.modules``: the first FMU to load ``swimmer`` and
-        ``swimmer_fmu`` decides the code for all. Equal code is harmless; different code (another
-        version, a deliberately broken variant) would run silently under this FMU's name.
-        """
-        problem = self._foreign_code() if self.resources else None
-        if problem is not None:
-            self._fail("swimmer.python", problem)
-
-    def _foreign_code(self) -> str | None:
-        """What in this process is not this FMU's code (``None`` if all is)."""
-        for name, module in list(sys.modules.items()):  # every submodule from the same copy
-            top, file = name.partition(".")[0], getattr(module, "__file__", None)
-            if top in _LOADED and file and not Path(file).resolve().is_relative_to(_LOADED[top][0].resolve()):
-                return (f"module {name} was loaded from {file}, outside this FMU's copy of {top} "
-                        f"({_LOADED[top][0]}): the FMU is incomplete, or another installation filled a gap")
-        for name, (loaded, digest) in _LOADED.items():
-            bundled = Path(self.resources) / name
-            if bundled.is_dir() and loaded != bundled and digest != tree_digest(bundled):
-                return (f"this process already runs a different version of package {name!r} "
-                        f"(from {loaded}), and Python cannot load this FMU's own copy ({bundled}) beside it; "
-                        "run each FMU in its own process")
-        return None

@@ -1,0 +1,511 @@
+"""Run a coupled system of FMUs described by an SSP 1.0 file, with fmpy or with libcosim.
+
+    python -m harness.cosim dist/ActiveSwimmer2.ssp --master fmpy|libcosim --out DIR
+        [--stop-time T] [--step H] [--set COMPONENT.NAME=VALUE ..] [--no-figures]
+
+(``harness cosim`` runs this in a fresh process.) It writes ``DIR/result.csv``: the time and every
+Real output of every component, as ``component.variable``, at the start and after each
+communication step, floats written exactly (``repr``); and, unless ``--no-figures``,
+``DIR/trajectory.png`` (the path of link 0's centre), ``DIR/angles.png`` (the hinge angles and
+``beta`` against time) and ``DIR/torques.png``.
+
+The description is read once (``read_system``: fmpy reads and validates ``SystemStructure.ssd``
+against the SSP schema; here each component, connector, connection and parameter is checked
+against the FMUs' model descriptions) and both masters run what it says:
+
+- ``libcosim``: libcosimpy's ``CosimExecution.from_ssp_file``: libcosim reads the same file
+  (connections, parameter bindings, start time) and runs its fixed-step algorithm.
+- ``fmpy``: the fixed-step algorithm of libcosim (``src/cosim/algorithm/fixed_step_algorithm.cpp``),
+  written out here over fmpy's ``FMU2Slave``: parameters are set before ``fmi2SetupExperiment``;
+  in initialisation mode, as many rounds as there are components of setting the connected inputs,
+  reading the outputs and passing them on; ``fmi2ExitInitializationMode``; then at every step each
+  component gets its inputs, steps, and its outputs are read, and only then passed on (all
+  components step from the same values: Jacobi). Times are counted in integer nanoseconds, as
+  libcosim does: the ``k``-th point is ``k h_ns / 1e9`` s. (fmpy's own ``fmpy.ssp.simulate_ssp``
+  does not apply the file's parameter bindings, starts every connection at 0 rather than at the
+  initialised outputs, and labels each row with the step's start time while its values are at the
+  step's end: ``docs/fmi_notes.md#fmpy-ssp``.)
+
+The same communication step gives the same trajectory in both (the tests compare them). A
+connection's value takes one step to reach its input: a controller whose outputs follow its inputs
+acts on the plant's state of the step before.
+
+Exit status: 0 when the run completed, 2 when the description or the arguments are wrong (the
+message names the file, the component and the variable), 1 when an FMU failed during the run.
+This module imports fmpy, libcosimpy, numpy and matplotlib, never the swimmer package: the FMUs
+run their own bundled copies.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, stable step times
+
+import numpy as np  # noqa: E402
+from fmpy import extract, read_model_description  # noqa: E402
+
+MASTERS = ("fmpy", "libcosim")
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+NANOSECONDS = 1_000_000_000
+
+
+class SystemError(ValueError):  # noqa: A001 (shadows the builtin only inside this module)
+    """The SSP file, or an argument about it, is wrong: the message says where and why."""
+
+
+class RunError(RuntimeError):
+    """An FMU failed during the run: the message names the component, the call and the time."""
+
+
+@dataclass
+class Component:
+    """One FMU of the system: its name in the system, where it is unpacked, its model description
+    and the parameter values the SSP binds (name -> float)."""
+
+    name: str
+    fmu: Path
+    model: object
+    parameters: dict = field(default_factory=dict)
+
+    @property
+    def variables(self) -> dict:
+        return {v.name: v for v in self.model.modelVariables}
+
+    @property
+    def outputs(self) -> list:
+        """The Real outputs, in model-description order."""
+        return [v for v in self.model.modelVariables if v.causality == "output" and v.type == "Real"]
+
+
+@dataclass
+class System:
+    """What an SSP describes. ``connections``: ``(start component, output, end component, input)``;
+    ``step_ns``: the communication step in integer nanoseconds."""
+
+    name: str
+    path: Path
+    folder: Path
+    components: dict
+    connections: list
+    start_time: float
+    stop_time: float
+    step_ns: int
+
+    def columns(self) -> list[str]:
+        """The recorded columns after ``time``: ``component.output`` for every component."""
+        return [f"{c.name}.{v.name}" for c in self.components.values() for v in c.outputs]
+
+
+def step_in_ns(step: float, what: str = "--step") -> int:
+    """``step`` (s) as a whole number of nanoseconds, the unit libcosim counts time in."""
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+        raise SystemError(f"{what} must be a finite number of time units > 0, got {step!r}")
+    ns = round(step * NANOSECONDS)
+    if ns < 1 or abs(ns - step * NANOSECONDS) > 1e-6 * max(1.0, ns):
+        raise SystemError(f"{what} must be a whole number of nanoseconds (1e-9) for libcosim, got {step!r}")
+    return ns
+
+
+def read_system(path: str | Path, folder: str | Path, stop_time: float | None = None,
+                step: float | None = None, overrides: dict | None = None) -> System:
+    """Read and check the SSP ``path``, unpacking it and its FMUs under ``folder``.
+
+    ``stop_time`` and ``step`` replace the default experiment's; ``overrides`` (``{"component.name":
+    value}``) replace or add parameter values. Raises ``SystemError`` naming the problem.
+    """
+    from fmpy.ssp.ssd import read_ssd
+
+    path = Path(path)
+    if not path.is_file():
+        raise SystemError(f"{path}: no such file (an SSP archive, such as dist/ActiveSwimmer2.ssp, is needed)")
+    if not zipfile.is_zipfile(path):
+        raise SystemError(f"{path}: not an SSP archive (a zip file holding SystemStructure.ssd)")
+    try:
+        ssd = read_ssd(str(path))
+    except Exception as err:  # fmpy raises plain Exceptions for schema and parse errors
+        raise SystemError(f"{path}: SystemStructure.ssd is not a valid SSP 1.0 description: {err}") from None
+    folder = Path(folder)
+    with zipfile.ZipFile(path) as z:
+        z.extractall(folder / "ssp")
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    components = {}
+    for element in ssd.system.elements:
+        source = folder / "ssp" / (element.source or "")
+        if not element.source or not source.is_file():
+            raise SystemError(f"{path}: component {element.name!r}: its FMU {element.source!r} is not in the archive")
+        try:
+            model = read_model_description(str(source))
+        except Exception as err:
+            raise SystemError(f"{path}: component {element.name!r}: {element.source} is not a readable FMU: {err}") \
+                from None
+        if model.fmiVersion != "2.0" or model.coSimulation is None:
+            raise SystemError(f"{path}: component {element.name!r}: {element.source} is not an FMI 2.0 "
+                              "co-simulation FMU")
+        unpacked = Path(extract(str(source), unzipdir=str(folder / element.name)))
+        component = Component(element.name, unpacked, model)
+        _check_connectors(path, component, element.connectors)
+        component.parameters = _parameters(path, component, element.parameterBindings)
+        components[element.name] = component
+    connections = []
+    for c in ssd.system.connections:
+        for end, connector in ((c.startElement, c.startConnector), (c.endElement, c.endConnector)):
+            if end not in components:
+                raise SystemError(f"{path}: a connection names component {end!r}, which the system does not have "
+                                  f"(it has {', '.join(components)})")
+            _variable(path, components[end], connector)
+        connections.append((c.startElement, c.startConnector, c.endElement, c.endConnector))
+    _check_connections(path, components, connections)
+    for name, value in (overrides or {}).items():
+        component, _, variable = name.partition(".")
+        if component not in components or not variable:
+            raise SystemError(f"--set {name}: name a parameter as COMPONENT.NAME, COMPONENT one of "
+                              f"{', '.join(components)}")
+        _check_parameter(path, components[component], variable, value, "--set")
+        components[component].parameters[variable] = float(value)
+    start, stop, default_step = _experiment(root)
+    stop = stop if stop_time is None else stop_time
+    step = default_step if step is None else step
+    if stop is None or step is None:
+        raise SystemError(f"{path}: the description has no default {'stop time' if stop is None else 'step'}: "
+                          f"give {'--stop-time' if stop is None else '--step'}")
+    if not (math.isfinite(stop) and stop > start):
+        raise SystemError(f"the stop time must be finite and after the start time {start!r}, got {stop!r}")
+    return System(ssd.system.name, path, folder, components, connections, start, stop, step_in_ns(step))
+
+
+def _variable(path: Path, component: Component, name: str):
+    variables = component.variables
+    if name not in variables:
+        raise SystemError(f"{path}: component {component.name!r} ({component.model.modelName}) has no variable "
+                          f"{name!r}")
+    return variables[name]
+
+
+def _check_connectors(path: Path, component: Component, connectors) -> None:
+    """Each connector names a variable of the FMU of the same causality and a Real type."""
+    for connector in connectors:
+        var = _variable(path, component, connector.name)
+        if connector.kind in ("input", "output") and var.causality != connector.kind:
+            raise SystemError(f"{path}: component {component.name!r}: connector {connector.name!r} is declared "
+                              f"{connector.kind}, but the FMU's {connector.name} is {var.causality}")
+        if var.type != "Real":
+            raise SystemError(f"{path}: component {component.name!r}: {connector.name} is {var.type}; only Real "
+                              "connections are supported")
+
+
+def _check_parameter(path: Path, component: Component, name: str, value, where: str) -> None:
+    var = _variable(path, component, name)
+    if var.causality != "parameter" or var.type != "Real":
+        raise SystemError(f"{where} {component.name}.{name}: not a Real parameter of {component.model.modelName} "
+                          f"(it is a {var.type} {var.causality})")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if not math.isfinite(number):
+        raise SystemError(f"{where} {component.name}.{name}: must be a finite real number, got {value!r}")
+
+
+def _parameters(path: Path, component: Component, bindings) -> dict:
+    """The values of the component's inline parameter bindings (names relative to the component)."""
+    values = {}
+    for binding in bindings:
+        if binding.source:
+            raise SystemError(f"{path}: component {component.name!r}: parameter bindings from a file "
+                              f"({binding.source}) are not supported; write the values inline")
+        for parameter_set in binding.parameterValues:
+            for p in parameter_set.parameters:
+                _check_parameter(path, component, p.name, p.value, f"{path}: parameter")
+                values[p.name] = float(p.value)
+    return values
+
+
+def _check_connections(path: Path, components: dict, connections: list) -> None:
+    """Outputs feed inputs, and every input of every component is fed exactly once."""
+    fed: dict = {}
+    for start, output, end, input_ in connections:
+        if components[start].variables[output].causality != "output":
+            raise SystemError(f"{path}: connection {start}.{output} -> {end}.{input_}: {start}.{output} is not an "
+                              "output")
+        if components[end].variables[input_].causality != "input":
+            raise SystemError(f"{path}: connection {start}.{output} -> {end}.{input_}: {end}.{input_} is not an "
+                              "input")
+        fed.setdefault((end, input_), []).append(f"{start}.{output}")
+    for name, component in components.items():
+        inputs = [v.name for v in component.model.modelVariables if v.causality == "input"]
+        for input_ in inputs:
+            sources = fed.get((name, input_), [])
+            if len(sources) != 1:
+                raise SystemError(
+                    f"{path}: input {name}.{input_} ({component.model.modelName} has {len(inputs)} input(s): "
+                    f"{', '.join(inputs)}) is connected {len(sources)} times"
+                    f"{' (from ' + ', '.join(sources) + ')' if sources else ''}: each input needs exactly one "
+                    "connection")
+
+
+def _experiment(root: ET.Element) -> tuple[float, float | None, float | None]:
+    """``(start, stop, step)`` of the description's default experiment (``None`` where absent)."""
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    if experiment is None:
+        return 0.0, None, None
+    algorithm = experiment.find(".//osp:FixedStepAlgorithm", NS)
+    step = None if algorithm is None else float(algorithm.get("baseStepSize"))
+    stop = experiment.get("stopTime")
+    return float(experiment.get("startTime", 0.0)), None if stop is None else float(stop), step
+
+
+# -- the masters ---------------------------------------------------------------------------------
+
+def points(system: System) -> np.ndarray:
+    """The communication points, ``k h_ns / 1e9`` from the start to the last one at or before the stop."""
+    start_ns = round(system.start_time * NANOSECONDS)
+    count = math.floor((system.stop_time - system.start_time) * NANOSECONDS / system.step_ns + 1e-9)
+    return np.array([(start_ns + k * system.step_ns) / NANOSECONDS for k in range(count + 1)])
+
+
+def run_fmpy(system: System) -> np.ndarray:
+    """The trajectory, shape ``(points, 1 + columns)``, by libcosim's fixed-step algorithm over fmpy."""
+    from fmpy.fmi2 import FMU2Slave
+
+    times = points(system)
+    comps = list(system.components.values())
+    fmus, outputs, values = {}, {}, {}
+    inputs = {c.name: [] for c in comps}  # component -> [(input vr, (start component, output name))]
+    for c in comps:
+        fmus[c.name] = FMU2Slave(guid=c.model.guid, unzipDirectory=str(c.fmu),
+                                 modelIdentifier=c.model.coSimulation.modelIdentifier, instanceName=c.name)
+        outputs[c.name] = ([v.valueReference for v in c.outputs], [v.name for v in c.outputs])
+    for start, output, end, input_ in system.connections:
+        inputs[end].append((system.components[end].variables[input_].valueReference, (start, output)))
+    pending: dict = {}  # (component, input vr) -> value passed on at the last transfer
+
+    def call(c, what, t, function, *args):
+        try:
+            return function(*args)
+        except Exception as err:
+            raise RunError(f"{c}: {what} at t={t:.10g} failed: {err}") from None
+
+    def get(c, t):
+        refs, names = outputs[c]
+        values[c] = dict(zip(names, call(c, "fmi2GetReal", t, fmus[c].getReal, refs), strict=True))
+
+    def put(c, t):
+        pairs = [(vr, pending[(c, vr)]) for vr, _ in inputs[c] if (c, vr) in pending]
+        if pairs:
+            call(c, "fmi2SetReal", t, fmus[c].setReal, [vr for vr, _ in pairs], [v for _, v in pairs])
+
+    def transfer():
+        for c in comps:
+            for vr, (start, output) in inputs[c.name]:
+                pending[(c.name, vr)] = values[start][output]
+
+    def row(t):
+        return [t, *(values[c.name][v.name] for c in comps for v in c.outputs)]
+
+    t0 = float(times[0])
+    try:
+        for c in comps:
+            fmu = fmus[c.name]
+            call(c.name, "fmi2Instantiate", t0, fmu.instantiate)
+            refs = [c.variables[name].valueReference for name in c.parameters]
+            if refs:
+                call(c.name, "fmi2SetReal (parameters)", t0, fmu.setReal, refs, list(c.parameters.values()))
+            call(c.name, "fmi2SetupExperiment", t0, fmu.setupExperiment, None, t0, None)  # as libcosim: no stop time
+            call(c.name, "fmi2EnterInitializationMode", t0, fmu.enterInitializationMode)
+            get(c.name, t0)
+        for _ in comps:  # propagate the initial values, as many rounds as components
+            for c in comps:
+                put(c.name, t0)
+                get(c.name, t0)
+            transfer()
+        for c in comps:
+            put(c.name, t0)
+            call(c.name, "fmi2ExitInitializationMode", t0, fmus[c.name].exitInitializationMode)
+            get(c.name, t0)
+        transfer()
+        rows = [row(t0)]
+        for t, t_next in zip(times[:-1].tolist(), times[1:].tolist(), strict=True):
+            for c in comps:
+                put(c.name, t)
+                call(c.name, "fmi2DoStep", t, fmus[c.name].doStep, t, t_next - t)
+                get(c.name, t_next)
+            transfer()
+            rows.append(row(t_next))
+        for c in comps:
+            call(c.name, "fmi2Terminate", float(times[-1]), fmus[c.name].terminate)
+    finally:
+        for fmu in fmus.values():
+            try:
+                fmu.freeInstance()
+            except Exception:  # an instance that never started, or one that failed: nothing more to free
+                pass
+    return np.array(rows)
+
+
+def run_libcosim(system: System) -> np.ndarray:
+    """The trajectory, shape ``(points, 1 + columns)``, by libcosim reading the same SSP file."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    times = points(system)
+    steps = len(times) - 1
+    try:
+        execution = CosimExecution.from_ssp_file(str(system.path), system.step_ns)
+    except AssertionError:
+        raise RunError(f"libcosim could not load {system.path} (its reasons are in the log above)") from None
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    for c in system.components.values():  # parameters given on the command line (the file's are libcosim's)
+        for name, value in c.parameters.items():
+            execution.real_initial_value(index[c.name], c.variables[name].valueReference, value)
+    series = CosimObserver.create_time_series(buffer_size=steps + 1)
+    execution.add_observer(series)
+    refs = [(c.name, v.valueReference) for c in system.components.values() for v in c.outputs]
+    for name, vr in refs:
+        series.start_time_series(index[name], vr, CosimVariableType.REAL)
+    if not execution.step(steps):
+        raise RunError(f"libcosim stopped: {execution.status().error_code}; the FMUs' messages are in the log above")
+    columns = [times]
+    for name, vr in refs:
+        # libcosimpy drops the samples whose step number is 0 from a list's end: read step 0 alone
+        first = series.time_series_real_samples(index[name], vr, from_step=0, sample_count=2)[2][:1]
+        rest = series.time_series_real_samples(index[name], vr, from_step=1, sample_count=steps)[2]
+        if len(first) + len(rest) != steps + 1:
+            raise RunError(f"libcosim recorded {len(first) + len(rest)} samples of {name}'s value reference {vr}, "
+                           f"expected {steps + 1}")
+        columns.append(np.array(first + rest))
+    return np.column_stack(columns)
+
+
+def run(system: System, master: str) -> np.ndarray:
+    """The trajectory of ``system`` by ``master`` (one of ``MASTERS``)."""
+    if master not in MASTERS:
+        raise SystemError(f"--master must be one of {', '.join(MASTERS)}, got {master!r}")
+    return run_fmpy(system) if master == "fmpy" else run_libcosim(system)
+
+
+# -- results -------------------------------------------------------------------------------------
+
+def write_csv(path: Path, system: System, rows: np.ndarray) -> None:
+    """``time`` and the columns, every float as ``repr`` (exact)."""
+    lines = [",".join(["time", *system.columns()])]
+    lines += [",".join(repr(float(x)) for x in r) for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
+    """The header and the values of a ``result.csv``."""
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+def figures(folder: Path, header: list[str], rows: np.ndarray, title: str) -> list[Path]:
+    """``trajectory.png``, ``angles.png`` and ``torques.png`` of a swimmer-and-controller run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    col = {name: rows[:, i] for i, name in enumerate(header)}
+    t = col["time"]
+    written = []
+
+    def save(fig, name):
+        fig.suptitle(title)
+        fig.tight_layout()
+        fig.savefig(folder / name, dpi=110)
+        plt.close(fig)
+        written.append(folder / name)
+
+    if "swimmer.x" in col:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(col["swimmer.x"], col["swimmer.y"])
+        ax.set(xlabel="x / a", ylabel="y / a", title="path of link 0's centre")
+        save(fig, "trajectory.png")
+    angles = [n for n in header if n.startswith("swimmer.theta") or n == "swimmer.beta"]
+    if angles:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for name in angles:
+            ax.plot(t, col[name], label=name.split(".", 1)[1])
+        ax.set(xlabel="t / (a/U)", ylabel="rad", title="hinge angles and heading")
+        ax.legend()
+        save(fig, "angles.png")
+    torques = [n for n in header if n.startswith("controller.tau")]
+    if torques:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for name in torques:
+            ax.plot(t, col[name], label=name.split(".", 1)[1])
+        ax.set(xlabel="t / (a/U)", ylabel="rho pi a^2 U^2", title="hinge torques")
+        ax.legend()
+        save(fig, "torques.png")
+    return written
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="harness cosim", description="Run a coupled system of FMUs (an SSP "
+                                     "1.0 file) with fmpy or libcosim; write result.csv and figures.")
+    parser.add_argument("ssp", type=Path, help="the system, e.g. dist/ActiveSwimmer2.ssp")
+    parser.add_argument("--master", choices=MASTERS, required=True, help="which master runs it")
+    parser.add_argument("--out", type=Path, required=True, help="folder for result.csv and the figures (created)")
+    parser.add_argument("--stop-time", type=float, default=None, help="end of the run (default: the file's)")
+    parser.add_argument("--step", type=float, default=None, help="communication step (default: the file's)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
+                        help="a parameter value, replacing the file's (repeat for more)")
+    parser.add_argument("--no-figures", action="store_true", help="write result.csv only")
+    return parser
+
+
+def _overrides(items: list[str]) -> dict:
+    values = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemError(f"--set {item!r}: write COMPONENT.NAME=VALUE, e.g. controller.Kp=0.1")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise SystemError(f"--set {item!r}: {value!r} is not a number") from None
+    return values
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        with tempfile.TemporaryDirectory(prefix="harness_cosim_") as tmp:
+            system = read_system(args.ssp, tmp, args.stop_time, args.step, _overrides(args.overrides))
+            args.out.mkdir(parents=True, exist_ok=True)
+            rows = run(system, args.master)
+    except (SystemError, OSError) as err:
+        print(f"harness cosim: error: {err}", file=sys.stderr)
+        return 2
+    except RunError as err:
+        print(f"harness cosim: the run failed: {err}", file=sys.stderr)
+        return 1
+    csv = args.out / "result.csv"
+    write_csv(csv, system, rows)
+    print(f"{system.name}: {args.master}, {len(rows) - 1} steps of {system.step_ns / NANOSECONDS:g} to "
+          f"t = {rows[-1, 0]:g}: {csv}")
+    if not args.no_figures:
+        header, values = read_csv(csv)
+        for path in figures(args.out, header, values, f"{system.name} ({args.master}, h = "
+                                                      f"{system.step_ns / NANOSECONDS:g})"):
+            print(f"  {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
