@@ -30,8 +30,12 @@ The same communication step gives the same trajectory in both (the tests compare
 connection's value takes one step to reach its input: a controller whose outputs follow its inputs
 acts on the plant's state of the step before.
 
-Exit status: 0 when the run completed, 2 when the description or the arguments are wrong (the
-message names the file, the component and the variable), 1 when an FMU failed during the run.
+A component that discards a step (the swimmer's links touched) or fails ends the run there: the
+result holds the communication points every component reached, and a line says why.
+
+Exit status: 0 when the run completed or ended at a discarded step, 2 when the description or the
+arguments are wrong (the message names the file, the component and the variable), 1 when an FMU
+failed (the result then holds the run up to the failure).
 This module imports fmpy, libcosimpy, numpy and matplotlib, never the swimmer package: the FMUs
 run their own bundled copies.
 """
@@ -58,10 +62,22 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
 NANOSECONDS = 1_000_000_000
+DISCARD = 2  #: fmi2Discard: the FMU could not complete the step (the swimmer's links touched)
 
 
 class SystemError(ValueError):  # noqa: A001 (shadows the builtin only inside this module)
     """The SSP file, or an argument about it, is wrong: the message says where and why."""
+
+
+@dataclass
+class Outcome:
+    """A run's trajectory, shape ``(points, 1 + columns)`` (the time, then ``System.columns``), and
+    how it ended: ``ended`` says why it stopped before the stop time (``None`` if it did not);
+    ``failed`` is true if a component failed (fmi2Error) rather than discarded a step."""
+
+    rows: np.ndarray
+    ended: str | None = None
+    failed: bool = False
 
 
 class RunError(RuntimeError):
@@ -274,8 +290,10 @@ def points(system: System) -> np.ndarray:
     return np.array([(start_ns + k * system.step_ns) / NANOSECONDS for k in range(count + 1)])
 
 
-def run_fmpy(system: System) -> np.ndarray:
-    """The trajectory, shape ``(points, 1 + columns)``, by libcosim's fixed-step algorithm over fmpy."""
+def run_fmpy(system: System) -> Outcome:
+    """The run by libcosim's fixed-step algorithm over fmpy. A component that fails or discards a
+    step ends it at the last communication point that every component reached."""
+    from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import FMU2Slave
 
     times = points(system)
@@ -334,27 +352,36 @@ def run_fmpy(system: System) -> np.ndarray:
             call(c.name, "fmi2ExitInitializationMode", t0, fmus[c.name].exitInitializationMode)
             get(c.name, t0)
         transfer()
-        rows = [row(t0)]
+        rows, ended, failed = [row(t0)], None, False
         for t, t_next in zip(times[:-1].tolist(), times[1:].tolist(), strict=True):
             for c in comps:
                 put(c.name, t)
-                call(c.name, "fmi2DoStep", t, fmus[c.name].doStep, t, t_next - t)
+                try:
+                    fmus[c.name].doStep(t, t_next - t)
+                except FMICallException as err:
+                    failed = err.status != DISCARD
+                    ended = (f"{c.name} {'failed in' if failed else 'discarded'} the step from t={t:.10g} "
+                             "(its log says why)")
+                    break
                 get(c.name, t_next)
+            if ended:
+                break
             transfer()
             rows.append(row(t_next))
-        for c in comps:
-            call(c.name, "fmi2Terminate", float(times[-1]), fmus[c.name].terminate)
+        for c in comps if not failed else ():
+            call(c.name, "fmi2Terminate", float(rows[-1][0]), fmus[c.name].terminate)
     finally:
         for fmu in fmus.values():
             try:
                 fmu.freeInstance()
             except Exception:  # an instance that never started, or one that failed: nothing more to free
                 pass
-    return np.array(rows)
+    return Outcome(np.array(rows), ended, failed)
 
 
-def run_libcosim(system: System) -> np.ndarray:
-    """The trajectory, shape ``(points, 1 + columns)``, by libcosim reading the same SSP file."""
+def run_libcosim(system: System) -> Outcome:
+    """The run by libcosim reading the same SSP file (how it ends: as ``run_fmpy``)."""
+    from libcosimpy._internal import get_last_error_message
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -376,22 +403,27 @@ def run_libcosim(system: System) -> np.ndarray:
     refs = [(c.name, v.valueReference) for c in system.components.values() for v in c.outputs]
     for name, vr in refs:
         series.start_time_series(index[name], vr, CosimVariableType.REAL)
+    ended, failed = None, False
     if not execution.step(steps):
-        raise RunError(f"libcosim stopped: {execution.status().error_code}; the FMUs' messages are in the log above")
-    columns = [times]
+        done = round((execution.status().current_time - round(system.start_time * NANOSECONDS)) / system.step_ns)
+        message = get_last_error_message().strip()
+        failed = "Step not complete" not in message  # libcosim's words for a discarded step
+        ended = f"libcosim stopped after {done} steps: {message}"
+        steps = done
+    columns = [times[: steps + 1]]
     for name, vr in refs:
         # libcosimpy drops the samples whose step number is 0 from a list's end: read step 0 alone
         first = series.time_series_real_samples(index[name], vr, from_step=0, sample_count=2)[2][:1]
-        rest = series.time_series_real_samples(index[name], vr, from_step=1, sample_count=steps)[2]
+        rest = series.time_series_real_samples(index[name], vr, from_step=1, sample_count=steps)[2] if steps else []
         if len(first) + len(rest) != steps + 1:
             raise RunError(f"libcosim recorded {len(first) + len(rest)} samples of {name}'s value reference {vr}, "
                            f"expected {steps + 1}")
         columns.append(np.array(first + rest))
-    return np.column_stack(columns)
+    return Outcome(np.column_stack(columns), ended, failed)
 
 
-def run(system: System, master: str) -> np.ndarray:
-    """The trajectory of ``system`` by ``master`` (one of ``MASTERS``)."""
+def run(system: System, master: str) -> Outcome:
+    """The run of ``system`` by ``master`` (one of ``MASTERS``)."""
     if master not in MASTERS:
         raise SystemError(f"--master must be one of {', '.join(MASTERS)}, got {master!r}")
     return run_fmpy(system) if master == "fmpy" else run_libcosim(system)
@@ -488,23 +520,25 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="harness_cosim_") as tmp:
             system = read_system(args.ssp, tmp, args.stop_time, args.step, _overrides(args.overrides))
             args.out.mkdir(parents=True, exist_ok=True)
-            rows = run(system, args.master)
+            outcome = run(system, args.master)
     except (SystemError, OSError) as err:
         print(f"harness cosim: error: {err}", file=sys.stderr)
         return 2
     except RunError as err:
         print(f"harness cosim: the run failed: {err}", file=sys.stderr)
         return 1
-    csv = args.out / "result.csv"
+    csv, rows = args.out / "result.csv", outcome.rows
     write_csv(csv, system, rows)
     print(f"{system.name}: {args.master}, {len(rows) - 1} steps of {system.step_ns / NANOSECONDS:g} to "
           f"t = {rows[-1, 0]:g}: {csv}")
+    if outcome.ended:
+        print(f"  the run ended before the stop time: {outcome.ended}", file=sys.stderr if outcome.failed else None)
     if not args.no_figures:
         header, values = read_csv(csv)
         for path in figures(args.out, header, values, f"{system.name} ({args.master}, h = "
                                                       f"{system.step_ns / NANOSECONDS:g})"):
             print(f"  {path}")
-    return 0
+    return 1 if outcome.failed else 0
 
 
 if __name__ == "__main__":

@@ -244,6 +244,50 @@ def jacobian(data: CoastData, k, damping=None) -> np.ndarray:
     return A + np.tensordot(damping, damping_parts(data), axes=1)
 
 
+def input_matrix(data: CoastData) -> np.ndarray:
+    """``B``, shape ``(2n+3, n)``: hinge torques ``tau`` add ``B tau`` to ``d eta / dt`` (column ``i`` is
+    ``M(0)^-1 e_{3+i}`` in the ``zeta`` rows; a torque ``-c x_j`` so adds ``-c B[:, i]`` at ``x_j``'s column)."""
+    n, Minv = data.n, np.linalg.inv(data.M)
+    B = np.zeros((2 * n + 3, n))
+    B[np.r_[0:3, n + 3 : 2 * n + 3]] = Minv[:, 3 : 3 + n]
+    return B
+
+
+def sampled_rates(data: CoastData, k, Kp, Kd, h: float, delay: int = 1) -> np.ndarray:
+    """The rates of the coast under hinge feedback applied as a co-simulation applies it, sorted by real part.
+
+    The torques ``tau = -Kp theta - Kd thetadot`` are computed from the state at a communication
+    point ``delay`` steps back and held over each step of length ``h`` (zero-order hold): with
+    ``Phi = exp(A h)`` and ``Gamma = int_0^h exp(A s) ds B`` of the open loop ``A = jacobian(data, k)``,
+    ``x_{m+1} = Phi x_m - Gamma K x_{m-delay}``. ``delay = 1`` is what a Jacobi master gives a
+    direct-feedthrough controller (``docs/model.md``, section 15); ``delay = 0`` is the hold alone.
+    Returns the nonzero multipliers ``mu`` as rates ``log(mu) / h`` (complex; ``Im`` in ``(-pi/h, pi/h]``),
+    shape ``((delay + 1)(2n + 3) - ...)``: the ``2n + 3`` that tend to ``jacobian(data, k + Kp,
+    damping=Kd)``'s eigenvalues as ``h -> 0``, and roots of the delay that decay fast.
+    """
+    k = check_stiffness(k, data.n)
+    Kp, Kd = check_vector("Kp", Kp, data.n), check_vector("Kd", Kd, data.n)
+    if not (h > 0 and math.isfinite(h)) or isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+        raise ValueError(f"h must be finite and > 0 and delay an integer >= 0, got h={h!r}, delay={delay!r}")
+    A, B = jacobian(data, k), input_matrix(data)
+    n, size = data.n, A.shape[0]
+    gains = np.zeros((n, size))
+    gains[np.arange(n), 3 + np.arange(n)] = Kp
+    gains[np.arange(n), n + 3 + np.arange(n)] = Kd
+    block = np.zeros((size + n, size + n))
+    block[:size, :size], block[:size, size:] = A, B
+    step = expm(block * h)
+    Phi, Gamma = step[:size, :size], step[:size, size:]
+    lifted = np.zeros(((delay + 1) * size, (delay + 1) * size))  # (x_m, x_{m-1}, .., x_{m-delay})
+    lifted[:size, :size] = Phi
+    lifted[:size, delay * size :] -= Gamma @ gains
+    lifted[size:, : delay * size] += np.eye(delay * size)
+    mu = np.linalg.eigvals(lifted)
+    mu = mu[np.abs(mu) > 1e-12]
+    rates = np.log(mu.astype(complex)) / h
+    return rates[np.argsort(-rates.real, kind="stable")]
+
+
 @dataclass(frozen=True)
 class Stability:
     """The spectrum of ``A`` and what it says.
