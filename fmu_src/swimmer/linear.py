@@ -361,3 +361,42 @@ def linear_reference(A: np.ndarray, delta0: np.ndarray, times: np.ndarray) -> np
     start = np.zeros(size + 3)
     start[: len(delta0)] = delta0
     return np.stack([expm(aug * t) @ start for t in np.asarray(times, dtype=float)])
+
+
+@dataclass(frozen=True)
+class ModeRate:
+    """A mode's growth rate measured from a run (``measured_rates``): the eigenvalue of ``A`` it
+    belongs to, the fitted rate of its amplitude, and the fit's RMS residual in ``log|amplitude|``
+    (0 for a run that is exactly linear with the spectrum of ``A``)."""
+
+    eigenvalue: complex
+    rate: float
+    residual: float
+
+
+def measured_rates(A: np.ndarray, times, eta, start: float = 0.0) -> list[ModeRate]:
+    """The growth rate of each mode of ``A`` in a run, one per conjugate pair, fastest first.
+
+    ``eta``: shape ``(len(times), 2n+3)``, the deviation from the coast, ``(u - 1, v, Omega, theta..,
+    thetadot..)``. Each mode's amplitude is the projection on its left eigenvector of ``A``; its
+    rate is the least-squares slope of ``log|amplitude|`` against time from ``start`` on. For a run
+    of the linear system ``A`` itself the rates are ``Re lambda`` exactly; for another run they are
+    the rates its modes grow at, to the extent that its modes are ``A``'s (see ``residual``).
+    The zero eigenvalue (the coasting speed's neutral direction) is left out.
+    """
+    times, eta = np.asarray(times, dtype=float), np.asarray(eta, dtype=float)
+    values, vectors = np.linalg.eig(A)
+    left = np.linalg.inv(vectors)
+    scale = np.linalg.norm(A, 2)
+    keep = times >= start
+    out = []
+    for j in np.argsort(-values.real):
+        value = values[j]
+        if abs(value) <= 1e-9 * scale or value.imag < -1e-12 * scale:
+            continue
+        amplitude = np.log(np.abs(eta[keep] @ left[j]))
+        slope, intercept = np.polyfit(times[keep], amplitude, 1)
+        residual = float(np.sqrt(np.mean((amplitude - (slope * times[keep] + intercept)) ** 2)))
+        out.append(ModeRate(complex(value), float(slope), residual))
+    return out
+
