@@ -213,13 +213,17 @@ class Stepper:
         Relative tolerance of DOP853 (absolute tolerance ``ATOL_RATIO * rtol``).
     t0 : float
         Initial time.
+    first_step : float, optional
+        The integrator's first step size (default: scipy's estimate, two more right-hand side
+        evaluations). A restart within a run (a new hinge torque) passes the step size the previous
+        stepper would have taken next (``next_step``).
 
     ``watchdog`` (a ``Watchdog``) and ``progress`` (a callable of the time) may be set at any time
     (default ``None``): both are called at every right-hand side evaluation, so that a run that
     would take too long stops, and a progress bar moves even within one long step.
     """
 
-    def __init__(self, swimmer: Swimmer, y0, rtol: float = RTOL, t0: float = 0.0):
+    def __init__(self, swimmer: Swimmer, y0, rtol: float = RTOL, t0: float = 0.0, first_step: float | None = None):
         self.swimmer = swimmer
         self.watchdog: Watchdog | None = None
         self.progress: Callable[[float], None] | None = None
@@ -235,7 +239,8 @@ class Stepper:
         relative[self._pose] = 0.0
         # one solver for the whole trajectory: stepped on demand, sampled on its dense output
         try:
-            self._solver = DOP853(self._rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol)
+            self._solver = DOP853(self._rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol,
+                                  first_step=first_step)
         except (ValueError, np.linalg.LinAlgError) as err:  # its first evaluations failed
             raise SimulationError(f"the integrator could not start at t={self.t:.10g}: {err}", self.t) from err
         self._dense = None  # interpolant of the last accepted step
@@ -271,6 +276,11 @@ class Stepper:
         dx, dy, dbeta = relative[..., ix], relative[..., iy], relative[..., ibeta]
         out[..., ix], out[..., iy], out[..., ibeta] = x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta
         return out
+
+    @property
+    def next_step(self) -> float:
+        """The step size the integrator would try next."""
+        return float(self._solver.h_abs)
 
     @property
     def step_end(self) -> float:

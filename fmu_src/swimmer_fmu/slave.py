@@ -159,7 +159,8 @@ class SwimmerSlave(CheckedSlave):
         if abs(current_time - stepper.t) > 1e-9 * max(1.0, abs(stepper.t)):
             self._fail("swimmer.usage", f"fmi2DoStep from t={current_time!r}, but the FMU is at t={stepper.t!r}; "
                        "go back with fmi2SetFMUstate or fmi2Reset", refused=True)
-        if list(self._inputs.values()) != self._applied:
+        restarted = list(self._inputs.values()) != self._applied
+        if restarted:
             stepper = self._hold_inputs()
         _FORWARD.running.append(self)  # (what _core_logs does, inlined: this runs at every step)
         stepper.watchdog = Watchdog(self._step_seconds, current_time, current_time + step_size)
@@ -183,6 +184,8 @@ class SwimmerSlave(CheckedSlave):
         ahead = self._ahead.get(current_time + step_size)
         if ahead is not None and ahead[0] == y.tolist():
             self._values = ahead[1]
+        elif restarted:  # inputs that change tend to change again: outputs computed ahead would be dropped
+            self._show(y)
         else:
             self._look_ahead(current_time + step_size, step_size)
         return True
@@ -264,7 +267,7 @@ class SwimmerSlave(CheckedSlave):
         self._swimmer.torque = np.array(self._applied)
         try:
             with self._core_logs():
-                self._stepper = Stepper(self._swimmer, stepper.y, stepper.rtol, stepper.t)
+                self._stepper = Stepper(self._swimmer, stepper.y, stepper.rtol, stepper.t, stepper.next_step)
         except SimulationError as err:
             self._fail("swimmer.integrator", str(err))
         self._ahead = {}
