@@ -1,0 +1,236 @@
+"""Active stabilisation measured against theory: writes ``docs/active.md`` and ``docs/active/*.png``.
+
+    .venv/bin/python docs/active_study.py [--system dist/ActiveSwimmer2.ssp] [--quick]
+
+Every run is a co-simulation of ``ActiveSwimmer2.ssp`` by ``harness cosim`` (the fmpy master; a
+fresh process each, two at a time). The predictions come from ``swimmer.linear``: the closed-loop
+Jacobian ``jacobian(data, k + Kp, damping=Kd)`` (continuous feedback) and ``sampled_rates`` (the
+feedback as the co-simulation applies it: held over each step, from the state one step back).
+Measured rates are modal fits of the runs (``linear.measured_rates``). ``--quick`` shortens the
+long runs (for trying the script, not for the page).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from scipy.optimize import brentq
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from swimmer import linear  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "docs" / "active"
+L = 1.1
+STEPS = (0.1, 0.05, 0.025, 0.0125)
+
+
+def cosim(ssp: Path, folder: Path, stop: float, step: float, **values) -> tuple[list[str], np.ndarray]:
+    """One co-simulation with the parameters ``values`` (``component__name=value``)."""
+    sets = [a for key, value in values.items() for a in ("--set", f"{key.replace('__', '.')}={value!r}")]
+    out = folder / "_".join(f"{k}{v:g}" for k, v in values.items()).replace(".", "p") / f"h{step:g}"
+    run = subprocess.run([sys.executable, "-m", "harness.cosim", str(ssp), "--master", "fmpy", "--out", str(out),
+                          "--stop-time", repr(stop), "--step", repr(step), "--no-figures", *sets],
+                         capture_output=True, text=True)
+    if run.returncode != 0:
+        raise RuntimeError(f"harness cosim failed ({values}, h={step}):\n{run.stderr}")
+    with open(out / "result.csv") as f:
+        header = f.readline().strip().split(",")
+    return header, np.loadtxt(out / "result.csv", delimiter=",", skiprows=1, ndmin=2)
+
+
+def col(run, name):
+    header, rows = run
+    return rows[:, header.index(name)]
+
+
+def deviation(run) -> np.ndarray:
+    return np.column_stack([col(run, "swimmer.u") - 1.0] + [col(run, f"swimmer.{n}")
+                                                             for n in ("v", "Omega", "theta1", "dtheta1")])
+
+
+def fastest(A, run, start) -> linear.ModeRate:
+    return max(linear.measured_rates(A, run[1][:, 0], deviation(run), start), key=lambda m: m.rate)
+
+
+def mode_near(A, run, start, frequency) -> linear.ModeRate:
+    """The measured mode whose frequency is nearest ``frequency``."""
+    return min(linear.measured_rates(A, run[1][:, 0], deviation(run), start),
+               key=lambda m: abs(m.eigenvalue.imag - frequency))
+
+
+def table(header, rows) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + [
+        "| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--system", type=Path, default=ROOT / "dist" / "ActiveSwimmer2.ssp")
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args(argv)
+    OUT.mkdir(parents=True, exist_ok=True)
+    b, k = 0.2, 0.2
+    data = linear.coast_data(b, L, 2)
+    open_rate = np.linalg.eigvals(linear.jacobian(data, [k])).real.max()
+    kp_c = brentq(lambda kp: np.linalg.eigvals(linear.jacobian(data, [k + kp])).real.max() - 1e-9, 0.0, 0.1,
+                  xtol=1e-12)
+    passive = linear.coast_data(0.1, L, 2)
+    long_runs = (((0.01, 2000.0, 1e-4), (0.001, 10000.0, 1e-3)) if not args.quick
+                 else ((0.01, 200.0, 1e-4), (0.001, 200.0, 1e-3)))
+    rate_stop = {0.0: 100.0, 0.02: 300.0} if not args.quick else {0.0: 50.0, 0.02: 50.0}
+    md = []
+    with tempfile.TemporaryDirectory(prefix="active_study_") as tmp, ThreadPoolExecutor(2) as pool:
+        folder = Path(tmp)
+        jobs = {
+            "open": pool.submit(cosim, args.system, folder, 60.0, 0.0125, controller__Kp=0.0),
+            "closed": pool.submit(cosim, args.system, folder, 60.0, 0.0125, controller__Kp=0.1),
+        }
+        for kd in rate_stop:
+            for h in STEPS:
+                jobs[("rate", kd, h)] = pool.submit(cosim, args.system, folder, rate_stop[kd], h, controller__Kp=0.1,
+                                                    controller__Kd=kd, swimmer__theta1_start=1e-6 if kd == 0 else 1e-4)
+        for factor in (0.5, 0.9, 1.1, 2.0):
+            jobs[("threshold", factor)] = pool.submit(cosim, args.system, folder, 40.0, 0.0125,
+                                                      controller__Kp=factor * kp_c, swimmer__theta1_start=1e-5)
+        for kd, stop, theta0 in long_runs:
+            jobs[("damping", kd)] = pool.submit(cosim, args.system, folder, stop, 0.1, swimmer__b=0.1,
+                                                swimmer__k1=0.35, controller__Kp=0.0, controller__Kd=kd,
+                                                swimmer__theta1_start=theta0)
+        jobs["tumble"] = pool.submit(cosim, args.system, folder, long_runs[0][1], 0.1, swimmer__b=0.1, swimmer__k1=0.35,
+                                     controller__Kp=0.0, controller__Kd=0.01, swimmer__theta1_start=1e-3)
+        runs = {key: job.result() for key, job in jobs.items()}
+
+    # -- figure 1: open against closed loop --------------------------------------------------------
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9))
+    for key, label in (("open", "open loop (Kp = 0)"), ("closed", "closed loop, Kp = 0.1, Kd = 0")):
+        t = runs[key][1][:, 0]
+        axes[0].plot(t, col(runs[key], "swimmer.theta1"), label=label)
+        axes[1].plot(t, col(runs[key], "swimmer.beta"), label=label)
+        axes[2].plot(col(runs[key], "swimmer.x"), col(runs[key], "swimmer.y"), label=label)
+    axes[0].set(xlabel="t / (a/U)", ylabel="theta1 (rad)")
+    axes[1].set(xlabel="t / (a/U)", ylabel="beta (rad)")
+    axes[2].set(xlabel="x / a", ylabel="y / a", title="path of link 0's centre")
+    for ax in axes:
+        ax.legend()
+    fig.suptitle(f"b = {b}, k = {k}: open loop grows at {open_rate:.4f}; co-simulated, h = 0.0125")
+    fig.tight_layout()
+    fig.savefig(OUT / "open_closed.png", dpi=100)
+    plt.close(fig)
+
+    # -- rates against h ---------------------------------------------------------------------------
+    rate_rows, series = [], {}
+    for kd in rate_stop:
+        closed = linear.jacobian(data, [k + 0.1], damping=[kd])
+        values = np.linalg.eigvals(closed)
+        target = values[np.argmax(values.real)] if kd else values[np.argmax(values.imag)]  # the mode that grows
+        predicted = target.real
+        for h in STEPS:
+            measured = mode_near(closed, runs[("rate", kd, h)], rate_stop[kd] / 10, target.imag)
+            sampled = min(linear.sampled_rates(data, [k], [0.1], [kd], h), key=lambda r: abs(r.imag - target.imag))
+            series.setdefault(kd, []).append((h, measured.rate, sampled.real))
+            rate_rows.append([f"{kd:g}", f"{h:g}", f"{predicted:.6f}", f"{sampled.real:.6f}", f"{measured.rate:.6f}",
+                              f"{measured.rate - predicted:+.6f}", f"{measured.rate - sampled.real:+.1e}",
+                              f"{measured.residual:.1e}"])
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for kd, points in series.items():
+        hs, measured, sampled = np.array(points).T
+        predicted = float(rate_rows[[r[0] for r in rate_rows].index(f"{kd:g}")][2])
+        ax.plot(hs, measured, "o", label=f"measured, Kd = {kd:g}")
+        ax.plot(hs, sampled, "-", label=f"sampled-data theory, Kd = {kd:g}")
+        ax.axhline(predicted, ls=":", color="k")
+    ax.set(xlabel="communication step h", ylabel="growth rate of the growing mode",
+           title="Kp = 0.1: measured rate against the prediction (dotted: continuous feedback)")
+    ax.set_xlim(0, 0.105)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(OUT / "rate_vs_h.png", dpi=100)
+    plt.close(fig)
+
+    # -- threshold ---------------------------------------------------------------------------------
+    threshold_rows = []
+    for factor in (0.5, 0.9, 1.1, 2.0):
+        kp = factor * kp_c
+        closed = linear.jacobian(data, [k + kp])
+        measured = fastest(closed, runs[("threshold", factor)], 10.0)
+        threshold_rows.append([f"{factor:g} Kp_c = {kp:.6f}", f"{np.linalg.eigvals(closed).real.max():.6f}",
+                               f"{linear.sampled_rates(data, [k], [kp], [0.0], 0.0125)[0].real:.6f}",
+                               f"{measured.rate:.6f}"])
+
+    # -- damping alone on a passively stable coast ---------------------------------------------------
+    damping_rows = []
+    for kd in (0.0, 0.001, 0.01, 0.05, 0.1, 0.2, 0.5):
+        values = np.linalg.eigvals(linear.jacobian(passive, [0.35], damping=[kd]))
+        values = sorted((v for v in values if abs(v) > 1e-9 and v.imag >= 0), key=lambda v: -v.real)
+        damping_rows.append([f"{kd:g}", f"{values[0].real:+.3e} (omega {values[0].imag:.4f})",
+                             ", ".join(f"{v.real:+.3e} (omega {v.imag:.4f})" for v in values[1:])])
+    long_rows = []
+    for kd, stop, theta0 in long_runs:
+        closed = linear.jacobian(passive, [0.35], damping=[kd])
+        values = np.linalg.eigvals(closed)
+        slow = values[np.argmax(values.real)]
+        measured = mode_near(closed, runs[("damping", kd)], stop / 10, slow.imag)
+        sampled = min(linear.sampled_rates(passive, [0.35], [0.0], [kd], 0.1), key=lambda r: abs(r.imag - slow.imag))
+        long_rows.append([f"{kd:g}", f"{stop:g}", f"{theta0:g}", f"{slow.real:.4e}", f"{sampled.real:.4e}",
+                          f"{measured.rate:.4e}", f"{measured.residual:.1e}"])
+    u, t = col(runs["tumble"], "swimmer.u"), runs["tumble"][1][:, 0]
+    turned = t[np.argmax(u < 0)] if (u < 0).any() else None
+
+    md += ["# Active stabilisation, measured against theory", "",
+           "Generated by `docs/active_study.py` (every run a co-simulation of `dist/ActiveSwimmer2.ssp` by "
+           "`harness cosim`, fmpy master; libcosim gives the same trajectories, `tests/test_cosim.py`). "
+           "The model of the loop is `docs/model.md`, section 15.", "",
+           f"At b = {b}, k = {k} the coast is linearly unstable: `swimmer stability` gives the growth rate "
+           f"{open_rate:.6f}. The feedback `tau = -Kp theta - Kd thetadot` enters the Jacobian as k -> k + Kp and a "
+           "damping column.", "",
+           "![open and closed loop](active/open_closed.png)", "",
+           "## The smallest stabilising Kp (Kd = 0)", "",
+           f"From the Jacobian: **Kp_c = {kp_c:.6f}** (the stable band of `swimmer map` starts at k + Kp = "
+           f"{k + kp_c:.5f}). Below it a quartet `+-sigma +- i omega` (a Krein collision of the two oscillations); "
+           "above it the spectrum is on the imaginary axis. Co-simulated at h = 0.0125 from theta1 = 1e-5 (linear), "
+           "T = 40, rate of the fastest mode from a modal fit over t >= 10:", ""]
+    md += table(["Kp", "continuous theory", "sampled-data theory", "measured"], threshold_rows)
+    md += ["", "Above the threshold the co-simulated loop is not asymptotically stable: the hold and the one-step "
+           "lag act as a negative damping `~ -Kp * 1.5 h`, and the loop grows slowly at the rate the sampled-data "
+           "theory predicts.", "",
+           "## Measured against predicted rates as h shrinks (Kp = 0.1)", "",
+           "The continuous prediction is the closed-loop Jacobian's; the sampled-data one (`linear.sampled_rates`) "
+           "models what the co-simulation does (torques from the state one step back, held over the step). "
+           "Measured: modal fit over the last 90 % of the run (T = "
+           f"{rate_stop[0.0]:g} for Kd = 0 from theta1 = 1e-6; T = {rate_stop[0.02]:g} for Kd = 0.02 from "
+           "theta1 = 1e-4). For Kd = 0 the mode that grows is the fast one (omega about 1.40), for Kd = 0.02 the slow "
+           "one (omega about 0.26).", ""]
+    md += table(["Kd", "h", "continuous", "sampled-data", "measured", "measured - continuous",
+                 "measured - sampled", "fit residual"], rate_rows)
+    md += ["", "The discrepancy from the continuous prediction halves with h (it is proportional to h: an effective "
+           "delay of about 1.5 h, the hold's h/2 plus the one step a Jacobi master adds); the sampled-data theory "
+           "accounts for it.", "", "![rate against h](active/rate_vs_h.png)", "",
+           "## Hinge damping alone on a passively stable coast (b = 0.1, k = 0.35)", "",
+           "Eigenvalues of `jacobian(data, k, damping=Kd)` (Kp = 0), one of each conjugate pair, the neutral zero "
+           "left out:", ""]
+    md += table(["Kd", "slow mode (largest Re)", "the other modes"], damping_rows)
+    md += ["", "Damping destabilises the slow mode at any Kd > 0 (its rate grows like 0.177 Kd for small Kd) while "
+           "it damps the fast one: the coast is a gyroscopically stabilised relative equilibrium, not an energy "
+           "minimum, and dissipation destroys gyroscopic stability (Kelvin-Tait-Chetaev). Long co-simulated runs "
+           "(h = 0.1, modal fit over the last 90 %):", ""]
+    md += table(["Kd", "T", "theta1(0)", "continuous", "sampled-data", "measured", "fit residual"], long_rows)
+    md += ["", "Both confirm the theory: a lossy joint turns the passively stable coast unstable. Started "
+           f"larger (theta1 = 1e-3, Kd = 0.01, T = {long_runs[0][1]:g}) the growth leaves the linear range: "
+           + (f"the swimmer turns over (u < 0) at t = {turned:.1f}." if turned is not None
+              else f"u stays positive (its least {u.min():.4f}).")]
+    (ROOT / "docs" / "active.md").write_text("\n".join(md) + "\n")
+    print(ROOT / "docs" / "active.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
