@@ -142,19 +142,32 @@ def main(argv=None) -> int:
                               f"{measured.rate - predicted:+.6f}", f"{measured.rate - sampled.real:+.1e}",
                               f"{measured.residual:.1e}"])
     fig, ax = plt.subplots(figsize=(7, 4.5))
+    grid = np.linspace(0.001, 0.1, 100)
     for kd, points in series.items():
-        hs, measured, sampled = np.array(points).T
-        predicted = float(rate_rows[[r[0] for r in rate_rows].index(f"{kd:g}")][2])
-        ax.plot(hs, measured, "o", label=f"measured, Kd = {kd:g}")
-        ax.plot(hs, sampled, "-", label=f"sampled-data theory, Kd = {kd:g}")
-        ax.axhline(predicted, ls=":", color="k")
+        hs, measured, _ = np.array(points).T
+        closed = np.linalg.eigvals(linear.jacobian(data, [k + 0.1], damping=[kd]))
+        target = closed[np.argmax(closed.real)] if kd else closed[np.argmax(closed.imag)]
+        theory = [min(linear.sampled_rates(data, [k], [0.1], [kd], h), key=lambda r: abs(r.imag - target.imag)).real
+                  for h in grid]
+        line, = ax.plot(grid, theory, "-", label=f"sampled-data theory, Kd = {kd:g}")
+        ax.plot(hs, measured, "o", color=line.get_color(), label=f"measured (co-simulation), Kd = {kd:g}")
+        ax.plot([0.0], [target.real], "s", color=line.get_color(), mfc="none",
+                label=f"continuous feedback (h -> 0), Kd = {kd:g}")
     ax.set(xlabel="communication step h", ylabel="growth rate of the growing mode",
-           title="Kp = 0.1: measured rate against the prediction (dotted: continuous feedback)")
+           title="Kp = 0.1: growth rate against the communication step")
     ax.set_xlim(0, 0.105)
     ax.legend()
     fig.tight_layout()
     fig.savefig(OUT / "rate_vs_h.png", dpi=100)
     plt.close(fig)
+
+    # -- a derivative gain against the lag, at h = 0.0125 ---------------------------------------------
+    def worst(kd, h=0.0125):
+        rates = linear.sampled_rates(data, [k], [0.1], [kd], h)
+        return max(r.real for r in rates if abs(r) > 1e-9)
+
+    scan = np.linspace(0.0, 0.005, 501)
+    best = scan[np.argmin([worst(kd) for kd in scan])]
 
     # -- threshold ---------------------------------------------------------------------------------
     threshold_rows = []
@@ -214,10 +227,14 @@ def main(argv=None) -> int:
     md += ["", "The discrepancy from the continuous prediction halves with h (it is proportional to h: an effective "
            "delay of about 1.5 h, the hold's h/2 plus the one step a Jacobi master adds); the sampled-data theory "
            "accounts for it.", "", "![rate against h](active/rate_vs_h.png)", "",
+           "A derivative gain can offset the lag, not beat it: at h = 0.0125 the largest rate of the sampled loop "
+           f"(Kp = 0.1) is {worst(0.0):.6f} at Kd = 0 and least, {worst(best):.2e}, at Kd = {best:.5f} (about "
+           f"{best / (0.1 * 0.0125):.2f} Kp h): there the lag's negative damping and Kd cancel, and the loop is "
+           "as marginal as the continuous one with Kd = 0.", "",
            "## Hinge damping alone on a passively stable coast (b = 0.1, k = 0.35)", "",
            "Eigenvalues of `jacobian(data, k, damping=Kd)` (Kp = 0), one of each conjugate pair, the neutral zero "
            "left out:", ""]
-    md += table(["Kd", "slow mode (largest Re)", "the other modes"], damping_rows)
+    md += table(["Kd", "the mode with the largest Re", "the other modes"], damping_rows)
     md += ["", "Damping destabilises the slow mode at any Kd > 0 (its rate grows like 0.177 Kd for small Kd) while "
            "it damps the fast one: the coast is a gyroscopically stabilised relative equilibrium, not an energy "
            "minimum, and dissipation destroys gyroscopic stability (Kelvin-Tait-Chetaev). Long co-simulated runs "

@@ -1,6 +1,6 @@
-"""Coupled-run speed (pytest-benchmark, group ``cosim-T20``): ActiveSwimmer2 through the fmpy
-master against Swimmer2 alone at the same communication step (h = 0.0125, T = 20, b = 0.2,
-k = 0.2, theta1 = 1e-3 at the start, rtol 1e-10).
+"""Coupled-run speed (pytest-benchmark, groups ``cosim-h0.0125`` and ``cosim-h0.1``): ActiveSwimmer2
+through the fmpy master against Swimmer2 alone at the same communication step (h = 0.0125 and
+0.1, T = 20, b = 0.2, k = 0.2, theta1 = 1e-3 at the start, rtol 1e-10).
 
 - ``coupled``: the system, Kp = 0.1 (the torque changes at every step);
 - ``coupled-zero-gain``: the system with Kp = 0 (the controller runs, the torque stays 0);
@@ -11,7 +11,8 @@ k = 0.2, theta1 = 1e-3 at the start, rtol 1e-10).
 Target from the issue, read off the table, not asserted: ``coupled`` at most 1.5 times
 ``alone-undriven``. It is not met (``docs/performance.md``): a torque that changes at every step
 restarts the integrator at every step (one DOP853 step, 16 right-hand sides, per communication
-step), while the undriven swimmer spans several communication points with one integrator step.
+step), while the undriven swimmer spans several communication points with one integrator step;
+the longer step (0.1) shows the ratio where an integrator step and a communication step are alike.
 ``coupled`` against ``alone-driven`` is the cost of the coupling itself. All run in this process,
 warm; the FMUs then use this process's copy of the core, which is the code they bundle.
 """
@@ -25,16 +26,21 @@ from harness import cosim
 from swimmer_fmu import system
 from swimmer_fmu.build import build_controller
 
-STOP, STEP = 20.0, 0.0125
-POINTS = 1601
+STOP = 20.0
 
 
 @pytest.fixture(scope="module")
-def systems(fmus, tmp_path_factory):
-    """The coupled system read once (``coupled``, ``zero-gain``) and Swimmer2 alone (``alone``)."""
+def ssp(fmus, tmp_path_factory):
     folder = tmp_path_factory.mktemp("cosim_bench")
-    ssp = system.write_ssp(folder / "ActiveSwimmer2.ssp", fmus[2], build_controller(2, folder))
-    coupled = cosim.read_system(ssp, folder / "unpacked", STOP, STEP, {"swimmer.theta1_start": 1e-3})
+    return system.write_ssp(folder / "ActiveSwimmer2.ssp", fmus[2], build_controller(2, folder))
+
+
+@pytest.fixture(scope="module", params=[0.0125, 0.1])
+def systems(ssp, request, tmp_path_factory):
+    """The coupled system read once (``coupled``, ``zero-gain``) and Swimmer2 alone (``alone``), at
+    the communication step ``request.param``."""
+    folder = tmp_path_factory.mktemp("cosim_bench_unpacked")
+    coupled = cosim.read_system(ssp, folder, STOP, request.param, {"swimmer.theta1_start": 1e-3})
     controller = coupled.components["controller"]
     zero = dataclasses.replace(coupled, components={
         **coupled.components, "controller": dataclasses.replace(controller,
@@ -69,8 +75,9 @@ def _drive(system_: cosim.System, torques: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("which", ["coupled", "coupled-zero-gain", "alone-undriven", "alone-driven"])
-def test_bench_cosim_T20(benchmark, systems, which):
-    benchmark.group = "cosim-T20"
+def test_bench_cosim(benchmark, systems, which):
+    step = systems["coupled"].step_ns / cosim.NANOSECONDS
+    benchmark.group = f"cosim-h{step:g}"
     if which == "alone-driven":
         coupled = cosim.run_fmpy(systems["coupled"])
         torques = coupled.rows[:-1, systems["coupled"].columns().index("controller.tau1") + 1]  # held over step m
@@ -87,4 +94,4 @@ def test_bench_cosim_T20(benchmark, systems, which):
             return outcome.rows[:, 0]
 
     times = benchmark.pedantic(run, rounds=3, iterations=1)
-    assert len(times) == POINTS and times[-1] == STOP
+    assert len(times) == round(STOP / step) + 1 and times[-1] == STOP

@@ -27,7 +27,7 @@ OSP_ANNOTATION = "com.opensimulationplatform"
 
 #: the default system: an open-loop unstable swimmer (b = 0.2, k = 0.2; ``swimmer stability``) held by
 #: proportional feedback inside the window the linear theory gives (``docs/active.md``)
-SWIMMER_PARAMETERS = {"b": 0.2, "k1": 0.2, "theta1_start": 0.05}
+SWIMMER_PARAMETERS = {"b": 0.2, "k1": 0.2, "theta1_start": 0.005}
 CONTROLLER_PARAMETERS = {"Kp": 0.1, "Kd": 0.0}
 START_TIME, STOP_TIME, STEP_SIZE = 0.0, 100.0, 0.0125
 
