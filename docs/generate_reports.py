@@ -300,8 +300,9 @@ def performance_page(data: dict, source: str) -> list[str]:
     command = f"python docs/generate_reports.py performance --benchmarks {source}"
     lines = ["# Performance", "", *generated_banner(command),
              "Timings of the benchmark tests (`tests/test_benchmarks.py`, the core; `tests/test_benchmarks_fmu.py`, "
-             "the FMU), as pytest-benchmark measured them. The machine may have been shared: compare figures "
-             "within one page, not across machines.", "",
+             "the FMU; `tests/test_benchmarks_cosim.py`, the coupled system), as pytest-benchmark measured them. "
+             "The targets, and whether they are met, are in each file's docstring and in `docs/findings.md`. "
+             "The machine may have been shared: compare figures within one page, not across machines.", "",
              "## The run", "",
              f"- date: {data.get('datetime', '?')}",
              *machine_lines(data.get("machine_info", {})),
@@ -309,7 +310,7 @@ def performance_page(data: dict, source: str) -> list[str]:
              f"{' (with uncommitted changes)' if commit.get('dirty') else ''} on branch {commit.get('branch', '?')}",
              f"- pytest-benchmark {data.get('version', '?')}",
              "- produced by `.venv/bin/pytest tests/test_benchmarks.py tests/test_benchmarks_fmu.py "
-             "--benchmark-json FILE`", ""]
+             "tests/test_benchmarks_cosim.py --benchmark-json FILE`", ""]
     by_file: dict[str, list[dict]] = {}
     for bench in benchmarks:
         by_file.setdefault(bench["fullname"].split("::")[0], []).append(bench)

@@ -76,6 +76,8 @@ def _drive(system_: cosim.System, torques: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("which", ["coupled", "coupled-zero-gain", "alone-undriven", "alone-driven"])
 def test_bench_cosim(benchmark, systems, which):
+    """T = 20 of Swimmer2 (b = 0.2, k = 0.2) at one communication step: coupled to Controller2 by the
+    fmpy master (Kp = 0.1, or 0), or alone (undriven, or driven by the coupled run's torques)."""
     step = systems["coupled"].step_ns / cosim.NANOSECONDS
     benchmark.group = f"cosim-h{step:g}"
     if which == "alone-driven":
