@@ -22,7 +22,7 @@ FAULTS = {
         "            D[rows, cols], rhs[rows, modes] = 0.0, 0.0  # planted fault: links do not see each other\n"
         "            continue\n"),
     "too-loose integrator": (
-        "simulate.py", "rtol=self.rtol, atol=ATOL_RATIO * self.rtol)", "rtol=1e-6, atol=1e-8)"),
+        "simulate.py", "rtol=self.rtol, atol=ATOL_RATIO * self.rtol,", "rtol=1e-6, atol=1e-8,"),
     "flipped hinge torque": ("dynamics.py", "force[3:] += tau", "force[3:] -= tau"),
     "torque work not integrated": ("dynamics.py", "tau @ zeta[3:]  #", "0.0 * tau @ zeta[3:]  #"),
     "crash at exit": (  # right physics, but the host process dies after its work (as pythonfmu's binary did);

@@ -11,12 +11,13 @@ import math
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from conftest import run_python, run_scenario
+from conftest import compile_c_host, run_python, run_scenario
 from swimmer import linear
 from swimmer_fmu import system
 from swimmer_fmu.build import build_controller
@@ -247,3 +248,24 @@ def test_measured_rates_recover_the_spectrum_of_a_linear_run():
     assert len(rates) == 2
     for mode in rates:
         assert mode.rate == pytest.approx(mode.eigenvalue.real, abs=1e-8) and mode.residual < 1e-7
+
+
+def test_a_c_host_runs_the_controller_with_a_clean_environment(ssp, tmp_path):
+    """No LD_PRELOAD, PYTHONHOME or PYTHONPATH: Controller2 starts the Python it was built with in the
+    C host of ``tests/data/fmi2_host.c``, its torque at the default gains is 0, and the host exits with
+    status 0."""
+    from fmpy import read_model_description
+
+    with zipfile.ZipFile(ssp) as z:
+        fmu = Path(z.extract("resources/Controller2.fmu", tmp_path))
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(tmp_path / "controller")
+    md = read_model_description(str(fmu))
+    tau = str(next(v.valueReference for v in md.modelVariables if v.name == "tau1"))
+    host = compile_c_host(tmp_path / "host")
+    run = subprocess.run(["env", "-i", str(host), str(tmp_path / "controller"), "Controller2", md.guid, "1.0", tau,
+                          tau], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    lines = run.stdout.splitlines()
+    assert "exit init status 0" in lines and lines[-1] == "done", run.stdout + run.stderr
+    assert [float(v) for v in next(line for line in lines if line.startswith("outputs")).split()[1:]] == [0.0, 0.0]

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_python, run_scenario
+from conftest import compile_c_host, run_python, run_scenario
 from planted_faults import core_copy
 from swimmer.dynamics import Swimmer
 from swimmer.simulate import Stepper, simulate
@@ -482,14 +482,6 @@ def test_fmpy_command_line_simulates_the_fmu(fmus, tmp_path):
     rows = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert header[0] == "time" and {"x", "theta1", "E", "link1_angle"} <= set(header)
     assert rows[-1, 0] == 2.0 and rows.shape[0] == 201
-
-
-def compile_c_host(target: Path) -> Path:
-    """The minimal C host of ``tests/data/fmi2_host.c``, compiled to ``target`` with the system's compiler."""
-    source = Path(__file__).parent / "data" / "fmi2_host.c"
-    native = Path(__file__).parent.parent / "fmu_src" / "swimmer_fmu" / "native"
-    subprocess.run(["cc", "-O1", "-I", str(native), "-o", str(target), str(source), "-ldl"], check=True)
-    return target
 
 
 def host_arguments(host: Path, folder: Path, fmu: Path, t_end: float) -> list[str]:

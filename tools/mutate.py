@@ -108,6 +108,16 @@ MUTANTS = (
            ("tests/test_inertia_model.py::test_surrogate_derivative_is_its_own[2-None]",)),
     Mutant("linear: dF_Omega/dtheta sign", "fmu_src/swimmer/linear.py",
            "force_theta[2, :] = -c[:, 1]", "force_theta[2, :] = c[:, 1]", JACOBIAN),
+    Mutant("feedback law: Kp sign", "fmu_src/swimmer/control.py", "return [-self.Kp * (th - ref)",
+           "return [self.Kp * (th - ref)",
+           ("tests/test_cosim.py::test_controller_fmu_computes_the_law_and_refuses_what_is_not_finite",)),
+    Mutant("sampled-data: hold x0.5", "fmu_src/swimmer/linear.py",
+           "Phi, Gamma = step[:size, :size], step[:size, size:]",
+           "Phi, Gamma = step[:size, :size], 0.5 * step[:size, size:]",
+           ("tests/test_cosim.py::test_sampled_rates_tend_to_the_continuous_spectrum",)),
+    Mutant("fmpy master: Gauss-Seidel", "harness/cosim.py", "                get(c.name, t_next)\n",
+           "                get(c.name, t_next)\n                transfer()\n",
+           ("tests/test_cosim.py::test_both_masters_run_the_system_and_agree",)),
 )
 
 
