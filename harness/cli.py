@@ -62,6 +62,18 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _cosim(args: list[str]) -> int:
+    """Run ``harness.cosim`` in a fresh process; pass SIGINT and SIGTERM on to it, and its exit status back."""
+    child = subprocess.Popen([sys.executable, "-m", "harness.cosim", *args])
+    forward = {s: signal.signal(s, lambda signum, frame: child.send_signal(signum))
+               for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return child.wait()
+    finally:
+        for s, handler in forward.items():
+            signal.signal(s, handler)
+
+
 def _error(message: str) -> int:
     print(f"harness: error: {message}", file=sys.stderr)
     return EXIT_UNUSABLE
@@ -86,7 +98,7 @@ def repeated_fmu(paths: list[Path]) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["cosim"]:
-        return subprocess.run([sys.executable, "-m", "harness.cosim", *argv[1:]]).returncode
+        return _cosim(argv[1:])
     args = _parser().parse_args(argv)
     if args.timeout <= 0 or args.workers < 1:
         return _error("--timeout must be > 0 and --workers >= 1")

@@ -35,7 +35,8 @@ result holds the communication points every component reached, and a line says w
 
 Exit status: 0 when the run completed or ended at a discarded step, 2 when the description or the
 arguments are wrong (the message names the file, the component and the variable), 1 when an FMU
-failed (the result then holds the run up to the failure).
+failed (the result then holds the run up to the failure), 130 after SIGINT and 143 after SIGTERM
+(the FMUs are freed, nothing is written).
 This module imports fmpy, libcosimpy, numpy and matplotlib, never the swimmer package: the FMUs
 run their own bundled copies.
 """
@@ -45,6 +46,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
@@ -63,6 +65,29 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
 NANOSECONDS = 1_000_000_000
 DISCARD = 2  #: fmi2Discard: the FMU could not complete the step (the swimmer's links touched)
+EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}  #: 128 + the signal's number, as a shell reports it
+CHUNK = 100  #: libcosim steps per call, so that a signal is handled between calls
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived: the run stops, its FMUs are freed, nothing is written."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+_SIGNALLED: list[int] = []  #: signals received; the masters stop between steps (raising in the handler
+#: would raise inside whichever FMU's Python code is running, which would take it for its own failure)
+
+
+def _interrupt(signum, frame):
+    _SIGNALLED.append(signum)
+
+
+def _check_signals() -> None:
+    if _SIGNALLED:
+        raise Interrupted(_SIGNALLED[0])
 
 
 class SystemError(ValueError):  # noqa: A001 (shadows the builtin only inside this module)
@@ -354,6 +379,7 @@ def run_fmpy(system: System) -> Outcome:
         transfer()
         rows, ended, failed = [row(t0)], None, False
         for t, t_next in zip(times[:-1].tolist(), times[1:].tolist(), strict=True):
+            _check_signals()
             for c in comps:
                 put(c.name, t)
                 try:
@@ -403,13 +429,17 @@ def run_libcosim(system: System) -> Outcome:
     refs = [(c.name, v.valueReference) for c in system.components.values() for v in c.outputs]
     for name, vr in refs:
         series.start_time_series(index[name], vr, CosimVariableType.REAL)
-    ended, failed = None, False
-    if not execution.step(steps):
+    ended, failed, done = None, False, 0
+    while done < steps:
+        _check_signals()
+        chunk = min(CHUNK, steps - done)
+        ok = execution.step(chunk)
         done = round((execution.status().current_time - round(system.start_time * NANOSECONDS)) / system.step_ns)
-        message = get_last_error_message().strip()
-        failed = "Step not complete" not in message  # libcosim's words for a discarded step
-        ended = f"libcosim stopped after {done} steps: {message}"
-        steps = done
+        if not ok:
+            message = get_last_error_message().strip()
+            failed = "Step not complete" not in message  # libcosim's words for a discarded step
+            ended = f"libcosim stopped after {done} steps: {message}"
+            steps = done
     columns = [times[: steps + 1]]
     for name, vr in refs:
         # libcosimpy drops the samples whose step number is 0 from a list's end: read step 0 alone
@@ -516,19 +546,24 @@ def _overrides(items: list[str]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    for signum in EXIT_SIGNAL:
+        signal.signal(signum, _interrupt)
     try:
         with tempfile.TemporaryDirectory(prefix="harness_cosim_") as tmp:
             system = read_system(args.ssp, tmp, args.stop_time, args.step, _overrides(args.overrides))
             args.out.mkdir(parents=True, exist_ok=True)
             outcome = run(system, args.master)
+        csv, rows = args.out / "result.csv", outcome.rows
+        write_csv(csv, system, rows)
     except (SystemError, OSError) as err:
         print(f"harness cosim: error: {err}", file=sys.stderr)
         return 2
     except RunError as err:
         print(f"harness cosim: the run failed: {err}", file=sys.stderr)
         return 1
-    csv, rows = args.out / "result.csv", outcome.rows
-    write_csv(csv, system, rows)
+    except Interrupted as stop:
+        print(f"harness cosim: interrupted ({stop}): the FMUs were freed, nothing was written", file=sys.stderr)
+        return EXIT_SIGNAL[stop.signum]
     print(f"{system.name}: {args.master}, {len(rows) - 1} steps of {system.step_ns / NANOSECONDS:g} to "
           f"t = {rows[-1, 0]:g}: {csv}")
     if outcome.ended:

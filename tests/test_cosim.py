@@ -8,8 +8,10 @@ with the status the test names.
 
 import json
 import math
+import signal
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -269,3 +271,20 @@ def test_a_c_host_runs_the_controller_with_a_clean_environment(ssp, tmp_path):
     lines = run.stdout.splitlines()
     assert "exit init status 0" in lines and lines[-1] == "done", run.stdout + run.stderr
     assert [float(v) for v in next(line for line in lines if line.startswith("outputs")).split()[1:]] == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("master", ["fmpy", "libcosim"])
+def test_sigterm_stops_a_run_cleanly(ssp, tmp_path, master):
+    """SIGTERM to ``harness cosim`` mid-run: the master stops between steps, the FMUs are freed, and
+    the command exits with 143 and one line (no traceback, no FMU error)."""
+    harness = Path(sys.executable).with_name("harness")  # the command, which passes the signal on to its child
+    command = [str(harness), "cosim", str(ssp), "--master", master, "--out", str(tmp_path / "out"), "--no-figures",
+               "--stop-time", "100000"]
+    run = subprocess.Popen(command, cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    time.sleep(5.0)  # well into the run (it would take hours)
+    run.send_signal(signal.SIGTERM)
+    _, err = run.communicate(timeout=120)
+    assert run.returncode == 143, err
+    assert "interrupted (SIGTERM): the FMUs were freed, nothing was written" in err
+    assert "Traceback" not in err and "error [" not in err
+    assert not (tmp_path / "out" / "result.csv").exists()
