@@ -26,6 +26,7 @@ import signal
 import subprocess
 import sys
 import threading
+from importlib.metadata import version
 from pathlib import Path
 
 from swimmer import interrupts
@@ -38,7 +39,9 @@ EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  #: 128 + the signal's number, as 
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="harness", description="Validate swimmer FMUs through fmpy.")
+    parser = argparse.ArgumentParser(prog="harness", description="Validate swimmer FMUs through fmpy, and run "
+                                     "coupled systems of FMUs.")
+    parser.add_argument("--version", action="version", version=f"harness {version('swimmer-fmu')}")
     sub = parser.add_subparsers(dest="command", required=True)
     v = sub.add_parser("validate", help="run the scenarios and checks on each FMU",
                        description="Run the documented scenarios on each FMU (each in a fresh process) and "

@@ -246,3 +246,17 @@ def test_map_command_takes_the_panel_method(tmp_path, capsys):
 def test_map_command_bad_input(argv, message, tmp_path, capsys):
     assert cli.main(["map", *argv, "--out", str(tmp_path / "m.nc"), "--no-progress"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_version_of_both_commands():
+    """``swimmer --version`` and ``harness --version`` print the one version (``swimmer.__version__``,
+    which is also the installed distribution's)."""
+    from importlib.metadata import version
+
+    import swimmer
+
+    bin_dir = Path(sys.executable).parent
+    for command in ("swimmer", "harness"):
+        run = subprocess.run([str(bin_dir / command), "--version"], capture_output=True, text=True, timeout=60)
+        assert run.returncode == 0 and run.stdout.strip() == f"{command} {swimmer.__version__}", run
+    assert version("swimmer-fmu") == swimmer.__version__

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cache, defaults, interrupts, linear, maps, plots
+from . import __version__, cache, defaults, interrupts, linear, maps, plots
 from .added_mass import Method
 from .defaults import LINEAR_LIMIT, MAX_LINKS, MAX_LINKS_LINEAR, PAPER_B, PAPER_K, PAPER_T_END, RTOL_RANGE
 from .dynamics import Swimmer
@@ -500,6 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``swimmer`` argument parser with its subcommands."""
     parser = argparse.ArgumentParser(
         prog=PROG, description="Elastic articulated swimmer in an ideal fluid (Jing & Kanso 2012).", epilog=UNITS)
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     subparsers = parser.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
     _add_simulate(subparsers)
     _add_paper_runs(subparsers)
