@@ -215,11 +215,46 @@ def test_map_command_writes_netcdf_and_png(tmp_path, capsys):
     assert cli.main(["map", "--links", "2", "--b", "0.05:0.5:0.05", "--k", "0:1:0.01", "--out", str(out),
                      "--no-progress"]) == 0
     ds = xr.open_dataset(out, engine="scipy")
-    assert set(ds.data_vars) == {"stable", "max_real"} and list(ds.stable.dims) == ["b", "k"]
-    assert ds.stable.shape == (10, 101) and "regions" in ds.attrs
+    assert {"stable", "max_real"} <= set(ds.data_vars) and list(ds.stable.dims) == ["b", "k"]
+    assert ds.stable.shape == (10, 101) and ds.sizes["region"] == 1
     assert out.with_suffix(".png").stat().st_size > 5000
     assert (tmp_path / "map_R1_mode.png").stat().st_size > 5000
     assert "stable region" in capsys.readouterr().out
+
+
+def test_map_file_follows_the_cf_conventions(tmp_path, capsys):
+    """map.nc describes itself (CF-1.10): long_name and units everywhere, ``stable`` and the regions'
+    mode type as flags, no fill value on the coordinates, provenance in the global attributes, the
+    regions as variables. (No CF checker runs here: cfchecker installs but needs the UDUNITS-2 C
+    library, which this machine lacks.)"""
+    from scipy.io import netcdf_file
+
+    import swimmer
+
+    out = tmp_path / "map.nc"
+    argv = ["map", "--links", "2", "--b", "0.05:0.5:0.05", "--k", "0:1:0.01", "--out", str(out), "--no-progress"]
+    assert cli.main(argv) == 0
+    with netcdf_file(out, "r", mmap=False) as raw:  # the file as written, before xarray decodes it
+        for name, var in raw.variables.items():
+            attrs = var._attributes
+            assert attrs.get("long_name") and attrs.get("units") == b"1", name
+            if name in ("b", "k"):
+                assert "_FillValue" not in attrs, name
+        stable = raw.variables["stable"]._attributes
+        assert stable["flag_values"].tolist() == [0, 1] and stable["flag_meanings"] == b"unstable stable"
+        meanings = raw.variables["region_mode_type"]._attributes["flag_meanings"]
+        assert meanings == b"bending travelling_wave"
+        glob = raw._attributes
+        assert glob["Conventions"] == b"CF-1.10" and b"Jing and E. Kanso" in glob["references"]
+        assert glob["source"].decode() == f"swimmer-fmu {swimmer.__version__} (swimmer map)"
+        assert glob["history"].decode().endswith("swimmer " + " ".join(argv))
+        for key in ("title", "institution", "date_created"):
+            assert glob[key], key
+        assert "regions" not in glob  # no JSON string: the regions are variables
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds.stable.dtype == bool and int(ds.region_size[0]) == int(ds.stable.sum()) == 147
+    assert float(ds.region_k_min[0]) == 0.13 and float(ds.region_k_max[0]) == 0.42
+    assert int(ds.region_mode_type[0]) == 0 and float(ds.region_frequency[0]) > 0
 
 
 def test_map_command_draws_a_three_link_volume(tmp_path, capsys):

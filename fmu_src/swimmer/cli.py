@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import json
 import logging
 import math
 import os
+import shlex
 import signal
 import sys
 import time
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, cache, defaults, interrupts, linear, maps, plots
+from . import __version__, cache, defaults, interrupts, linear, map_file, maps, plots
 from .added_mass import Method
 from .defaults import LINEAR_LIMIT, MAX_LINKS, MAX_LINKS_LINEAR, PAPER_B, PAPER_K, PAPER_T_END, RTOL_RANGE
 from .dynamics import Swimmer
@@ -413,15 +413,12 @@ def cmd_map(args: argparse.Namespace) -> int:
                       if folder is not None else "nothing (the cache is off: SWIMMER_CACHE=off)")
         raise
     regions = maps.stable_regions(ds)
-    ds.attrs["regions"] = json.dumps([dataclasses.asdict(r) for r in regions])
     try:
         threshold = maps.bluff_threshold_of(ds, ks, args.l, args.cross_section)
     except ValueError as err:  # report it, but keep the map
         print(f"{PROG}: warning: bluff threshold not found: {err}", file=sys.stderr)
         threshold = None
-    if threshold is not None:
-        ds.attrs["bluff_threshold_b"] = threshold
-    ds.to_netcdf(out, engine="scipy")
+    map_file.describe(ds, regions, f"{PROG} {shlex.join(args.argv)}", threshold).to_netcdf(out, engine="scipy")
     if len(ds["stable"].dims) == 2:
         plots.plot_map(ds, regions, figure)
     else:
@@ -545,10 +542,12 @@ def main(argv: list[str] | None = None) -> int:
     SIGINT and SIGTERM end a command with what it kept (see the module docstring).
     """
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exit_:
         return EXIT_OK if exit_.code is None else exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
+    args.argv = argv  # for the files that record the command (history)
     core = logging.getLogger("swimmer")
     handler = _Warnings(logging.WARNING)
     core.addHandler(handler)
