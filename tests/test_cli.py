@@ -48,6 +48,29 @@ def test_two_links_csv_header_and_initial_row(tmp_path, capsys):
     assert len(lines) == 1 and SUMMARY.match(lines[0]) and lines[0].startswith("b=0.1 k=0.35: t=2 ")
 
 
+def test_the_csv_is_described_beside_it(tmp_path, capsys):
+    """``run.csv.json``: the software and version, the command, the model's parameters, the initial
+    state, the integration, every column's unit in the CSV's order, and how far the CSV goes."""
+    import swimmer
+
+    out = tmp_path / "run.csv"
+    argv = TWO_LINKS + ["--theta", "0.1", "--t-end", "2", "--csv", str(out)]
+    assert cli.main(argv) == 0
+    header, data = read_csv(out)
+    meta = json.loads((tmp_path / "run.csv.json").read_text())
+    assert meta["software"] == {"name": "swimmer-fmu", "version": swimmer.__version__}
+    assert meta["command"] == "swimmer " + " ".join(argv) and "Jing" in meta["reference"]
+    assert meta["model"] == {"links": 2, "b": 0.1, "l": 1.1, "k": [0.35], "added_mass": "bie", "torque": None}
+    assert meta["initial_state"]["theta1"] == 0.1 and meta["initial_state"]["u"] == 1.0
+    assert meta["integration"]["rtol"] == 1e-10 and meta["integration"]["dt_out"] == 0.01
+    assert [c["name"] for c in meta["columns"]] == header
+    units = {c["name"]: c["unit"] for c in meta["columns"]}
+    assert units["t"] == "a/U" and units["theta1"] == "rad" and units["E"] == "rho.pi.a2.U2" and units["h"] == \
+        "rho.pi.a3.U"
+    assert set(units.values()) <= set(meta["units"])
+    assert meta["result"] == {"samples": len(data), "last_time": 2.0, "complete": True, "stopped": None}
+
+
 def test_a_constant_torque_adds_its_work_to_the_csv(tmp_path, capsys):
     """``--torque``: the CSV gains ``W`` after the state; ``E - E(0) = W = tau (theta - theta(0))``."""
     out = tmp_path / "run.csv"

@@ -9,6 +9,7 @@ private cache (``SWIMMER_CACHE``).
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -237,9 +238,13 @@ def test_an_interrupted_run_keeps_its_csv(signum, delay, tmp_path):
     (line,) = [line for line in run.stderr.splitlines() if line.strip()]
     kept = _rows(out)
     name = signal.Signals(signum).name
-    assert line == f"swimmer: interrupted by {name}; kept: {out}: {kept} samples, every one computed"
+    sidecar = out.with_name(out.name + ".json")
+    assert line == (f"swimmer: interrupted by {name}; kept: {out}: {kept} samples, every one computed "
+                    f"(described in {sidecar})")
     data = _csv(out)
     assert kept > 1000 and np.all(np.diff(data[:, 0]) > 0) and np.isfinite(data).all()
+    result = json.loads(sidecar.read_text())["result"]
+    assert result == {"samples": kept, "last_time": data[-1, 0], "complete": False, "stopped": "interrupted"}
 
 
 def test_an_interrupted_map_keeps_its_fluid_solves(tmp_path):

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, cache, defaults, interrupts, linear, map_file, maps, plots
+from . import __version__, cache, defaults, interrupts, linear, map_file, maps, plots, run_file
 from .added_mass import Method
 from .defaults import LINEAR_LIMIT, MAX_LINKS, MAX_LINKS_LINEAR, PAPER_B, PAPER_K, PAPER_T_END, RTOL_RANGE
 from .dynamics import Swimmer
@@ -134,12 +134,14 @@ def progress_bar(t_end: float, enabled: bool):
 
 
 def run_case(swimmer: Swimmer, y0: np.ndarray, t_end: float, dt_out: float, rtol: float, csv_path,
-             plot_prefix=None, max_seconds: float | None = MAX_SECONDS, progress: bool = False) -> RunSummary:
+             plot_prefix=None, max_seconds: float | None = MAX_SECONDS, progress: bool = False,
+             command: str = PROG) -> RunSummary:
     """Simulate one case streaming its CSV (and the three PNGs when ``plot_prefix`` is given), summarise it.
 
-    A run that stops early (``SimulationError``) has written the samples it has; the summary then
-    carries the error's message. An interrupt leaves the CSV with every sample computed and says
-    so in a note. ``seconds`` is the integration's wall time.
+    Beside the CSV, ``run_file.sidecar(csv_path)`` describes it (parameters, units, version,
+    ``command``, how far it goes). A run that stops early (``SimulationError``) has written the
+    samples it has; the summary then carries the error's message. An interrupt leaves the CSV with
+    every sample computed and says so in a note. ``seconds`` is the integration's wall time.
     """
     start = time.perf_counter()
     with CsvWriter(csv_path, swimmer.n, swimmer.layout.work) as writer, progress_bar(t_end, progress) as bar:
@@ -148,13 +150,20 @@ def run_case(swimmer: Swimmer, y0: np.ndarray, t_end: float, dt_out: float, rtol
                 bar.n = min(t, t_end)  # (set, not summed: increments would round past the total)
                 bar.update(0)
 
+        def describe(stopped: str | None) -> Path:
+            return run_file.write(csv_path, swimmer, y0, t_end, dt_out, rtol, command, writer.rows,
+                                  writer.last_time, stopped)
+
         try:
             traj, message = simulate(swimmer, y0, t_end, dt_out, rtol, writer, max_seconds, advance), None
         except SimulationError as err:
             traj, message = err.trajectory, str(err)
         except KeyboardInterrupt as stop:
-            stop.add_note(f"{csv_path}: {writer.rows} samples, every one computed")
+            with interrupts.held():  # the description is written whole
+                sidecar = describe("interrupted")
+            stop.add_note(f"{csv_path}: {writer.rows} samples, every one computed (described in {sidecar})")
             raise
+        describe(message)
     seconds = time.perf_counter() - start
     summary = summarise(swimmer, traj, seconds, message)
     if plot_prefix is not None:
@@ -203,7 +212,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     swimmer = Swimmer(args.b, k, args.l, method=str(method), half_width=args.theta_range, torque=torque)
     y0 = swimmer.state(theta, dtheta, *velocity)
     return report(run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, args.csv, args.plot, args.max_seconds,
-                           not args.no_progress))
+                           not args.no_progress, command=f"{PROG} {shlex.join(args.argv)}"))
 
 
 def write_summary(path, summaries: list[RunSummary]) -> None:
@@ -227,7 +236,7 @@ def cmd_paper_runs(args: argparse.Namespace) -> int:
                 y0 = swimmer.state(**PAPER_ETA0)
                 stem = out / f"b{b:g}_k{k:g}"
                 summary = run_case(swimmer, y0, args.t_end, args.dt_out, args.rtol, f"{stem}.csv", stem,
-                                   args.max_seconds, not args.no_progress)
+                                   args.max_seconds, not args.no_progress, command=f"{PROG} {shlex.join(args.argv)}")
                 status = max(status, report(summary))
                 summaries.append(summary)
     except KeyboardInterrupt as stop:

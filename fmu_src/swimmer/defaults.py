@@ -45,6 +45,8 @@ ATOL_RATIO = 1e-2  #: absolute tolerance = ATOL_RATIO * rtol (the state's entrie
 RTOL_RANGE = (100 * float(np.finfo(float).eps), 1e-2)
 
 # -- the paper's nonlinear experiments (docs/model.md section 13) --------------------------------
+PAPER_REFERENCE = ("F. Jing and E. Kanso, Effects of body elasticity on stability of underwater locomotion, "
+                   "J. Fluid Mech. 690, 461-473 (2012)")  #: the paper, as the output files cite it
 PAPER_B = (0.1, 0.2)  #: aspect ratios
 PAPER_K = (0.2, 0.35, 0.5)  #: spring stiffnesses
 PAPER_THETA1 = 0.1  #: the initial perturbation of the hinge (rad); u = 1, every other entry 0

@@ -19,11 +19,10 @@ import datetime as dt
 import numpy as np
 
 from . import __version__
+from .defaults import PAPER_REFERENCE
 from .maps import Region
 
 CONVENTIONS = "CF-1.10"
-REFERENCE = ("F. Jing and E. Kanso, Effects of body elasticity on stability of underwater locomotion, "
-             "J. Fluid Mech. 690, 461-473 (2012)")
 MODE_TYPES = ("bending", "travelling wave")
 
 _COORDINATES = {
@@ -60,7 +59,7 @@ def describe(ds, regions: list[Region], command: str, threshold: float | None = 
         "institution": "swimmer-fmu developers",
         "source": f"swimmer-fmu {__version__} (swimmer map)",
         "history": f"{now}: {command}",
-        "references": REFERENCE,
+        "references": PAPER_REFERENCE,
         "date_created": now,
     })
     if threshold is not None:

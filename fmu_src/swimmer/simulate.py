@@ -129,6 +129,7 @@ class CsvWriter:
 
     def __init__(self, path, n: int, work: bool = False):
         self.path, self.rows = path, 0
+        self.last_time: float | None = None  #: the time of the last row written
         self._file = open(path, "w", newline="")
         self._writer = csv.writer(self._file)
         names = ["t", *StateLayout(n, work).interface_names, *CONSERVED]
@@ -139,6 +140,8 @@ class CsvWriter:
         for row in np.column_stack(list(chunk.columns().values())):
             self._writer.writerow([f"{v:.17g}" for v in row])
         self.rows += len(chunk.t)
+        if len(chunk.t):
+            self.last_time = float(chunk.t[-1])
         self._file.flush()
 
     def close(self) -> None:
