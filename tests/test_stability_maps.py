@@ -11,8 +11,10 @@ from swimmer.maps import (
     boundaries,
     fluid_table,
     q_coefficients,
+    stability_edge,
     stability_map,
     stable_from_q,
+    stable_intervals,
     stable_regions,
 )
 
@@ -143,3 +145,37 @@ def test_three_link_map_is_symmetric_under_swapping_the_hinges():
     # measured 1.06e-10 with one BLAS thread (3.7e-11 with two), |max_real| up to 0.81: the fluid data's
     # accuracy, 1e-10 scaled
     assert np.allclose(ds.max_real.values, np.swapaxes(ds.max_real.values, 1, 2), rtol=0, atol=1e-9)
+
+
+def test_stable_intervals_find_the_thin_tip_a_grid_misses():
+    """At b = 0.73 the stable k form an interval 2.2e-4 wide, missed by a 0.001 grid at most b near the
+    tip; ``stable_intervals`` gives it exactly (each end a boundary root, the verdict checked inside
+    and just outside against the eigenvalues)."""
+    (lo, hi), = stable_intervals(0.73, 2)
+    assert 0.1244 < lo < hi < 0.1247 and hi - lo == pytest.approx(2.236e-4, rel=1e-3)
+    data = coast_data(0.73, 1.1, 2)
+    for k, stable in ((0.5 * (lo + hi), True), (lo - 1e-5, False), (hi + 1e-5, False)):
+        assert analyse(jacobian(data, [k])).stable == stable, k
+    assert stable_intervals(0.2, 2) == [(pytest.approx(0.21158, abs=1e-5), pytest.approx(0.39013, abs=1e-5))]
+
+
+def test_stability_edge_is_the_tongue_tip_and_the_fluid_s_bluff_threshold():
+    """The two-link tongue closes at b = 0.7469751 (k = 0.1121823); the bluff region opens at
+    b = 1.6637069, for every k in [0, 2] at once, where the straight chain's M_uu = M_vv: a property of
+    the fluid and the body alone."""
+    from scipy.optimize import brentq
+
+    from swimmer.added_mass import added_mass
+    from swimmer.mass_matrix import generalised_parts
+
+    lo, hi, (tip,) = stability_edge(0.74, 0.75, 2, xtol=1e-7)
+    assert hi - lo <= 1e-7 and lo == pytest.approx(0.7469751, abs=2e-7)
+    assert tip[1] - tip[0] < 1e-6 and tip[0] == pytest.approx(0.1121823, abs=1e-6)
+    lo, hi, (whole,) = stability_edge(1.65, 1.70, 2, k_max=2.0, xtol=1e-7)
+    assert whole == (0.0, 2.0)
+
+    def m_uu_minus_m_vv(b):
+        body, fluid = generalised_parts(b, 1.1, np.zeros(1), added_mass(b, 1.1, np.zeros(1)))
+        return (body + fluid)[0, 0] - (body + fluid)[1, 1]
+
+    assert lo <= brentq(m_uu_minus_m_vv, 1.2, 2.5, xtol=1e-10) <= hi + 1e-9

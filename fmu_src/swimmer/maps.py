@@ -305,6 +305,51 @@ def boundaries(b: float, n_links: int, l: float = L, tol: float = ADDED_MASS_TOL
     return np.sort(np.unique([r for r in roots if r >= 0]))
 
 
+def stable_intervals(b: float, n_links: int, l: float = L, k_max: float = math.inf,
+                     tol: float = ADDED_MASS_TOL) -> list[tuple[float, float]]:
+    """The stable ``k`` at this ``b``, exactly: the intervals between consecutive ``boundaries`` (and
+    from the last to ``k_max``) whose midpoint is stable, clipped to ``[0, k_max]``, merged where they
+    touch. Two links, or three with ``k1 = k2 = k``. No grid: an interval of any width is found."""
+    edges = [0.0, *(float(k) for k in boundaries(b, n_links, l, tol) if k < k_max)]
+    edges.append(k_max if math.isfinite(k_max) else 2.0 * edges[-1] + 1.0)
+    corners = fluid_table(np.array([b]), l, n_links, "bie", tol).corners[0]
+    out: list[tuple[float, float]] = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        mid = np.array([0.5 * (lo + hi)])
+        a = _diagonal_coefficients(corners, mid, n_links - 1) if n_links == 3 else q_coefficients(corners, [mid])
+        if hi > lo and bool(stable_from_q(a)[0]):
+            if out and out[-1][1] == lo:
+                out[-1] = (out[-1][0], hi)
+            else:
+                out.append((lo, hi))
+    if out and not math.isfinite(k_max) and out[-1][1] == edges[-1]:
+        out[-1] = (out[-1][0], math.inf)  # stable beyond the last boundary
+    return out
+
+
+def stability_edge(lo: float, hi: float, n_links: int, l: float = L, k_max: float = math.inf,
+                   xtol: float = 1e-8, tol: float = ADDED_MASS_TOL) -> tuple[float, float, list]:
+    """Where some ``k`` in ``[0, k_max]`` stops (or starts) being stable as ``b`` goes from ``lo`` to
+    ``hi``: bisection to ``xtol`` on whether ``stable_intervals`` is empty, which must differ at the
+    two ends. Returns ``(b_lo, b_hi, intervals)``: the final bracket and the stable intervals at its
+    stable end (where the region's tip or edge is)."""
+    def stable(b):
+        return stable_intervals(b, n_links, l, k_max, tol)
+
+    at_lo, at_hi = stable(lo), stable(hi)
+    if bool(at_lo) == bool(at_hi):
+        raise ValueError(f"no edge of stability in b in [{lo:g}, {hi:g}]: "
+                         f"{'both ends have' if at_lo else 'neither end has'} a stable k <= {k_max:g}")
+    while hi - lo > xtol:
+        mid = 0.5 * (lo + hi)
+        at_mid = stable(mid)
+        if bool(at_mid) == bool(at_lo):
+            lo, at_lo = mid, at_mid
+        else:
+            hi, at_hi = mid, at_mid
+    return lo, hi, at_lo or at_hi
+
+
 @dataclass(frozen=True)
 class Region:
     """A connected stable region of a map.
