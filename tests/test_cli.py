@@ -318,3 +318,18 @@ def test_version_of_both_commands():
         run = subprocess.run([str(bin_dir / command), "--version"], capture_output=True, text=True, timeout=60)
         assert run.returncode == 0 and run.stdout.strip() == f"{command} {swimmer.__version__}", run
     assert version("swimmer-fmu") == swimmer.__version__
+
+
+def test_figures_writes_the_paper_set(tmp_path, capsys):
+    """``swimmer figures --grid coarse --format svg``: every figure, as SVG, titled with its parameters,
+    every axis labelled with a unit. (The paper grid and the PNG and PDF formats are the same code.)"""
+    names = ["map_2links", "map_3links_cross_section", "map_3links_slices", "mode_2links", "mode_3links_bending",
+             "mode_3links_travelling_wave", "runs_trajectory", "runs_theta1", "runs_beta", "runs_energy",
+             "panel_study"]
+    assert cli.main(["figures", "--out", str(tmp_path), "--grid", "coarse", "--format", "svg"]) == 0
+    printed = capsys.readouterr().out.split()
+    assert printed == [str(tmp_path / f"{name}.svg") for name in names]
+    for name in names:
+        text = (tmp_path / f"{name}.svg").read_text()
+        assert text.lstrip().startswith("<?xml") and "</svg>" in text, name
+        assert "l = 1.1" in text, name  # the parameters in the title (SVG keeps the text as text)

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, cache, defaults, interrupts, linear, map_file, maps, plots, run_file
+from . import __version__, cache, defaults, interrupts, linear, map_file, maps, paper_figures, plots, run_file
 from .added_mass import Method
 from .defaults import LINEAR_LIMIT, MAX_LINKS, MAX_LINKS_LINEAR, PAPER_B, PAPER_K, PAPER_T_END, RTOL_RANGE
 from .dynamics import Swimmer
@@ -369,6 +369,29 @@ def _add_map(subparsers) -> None:
     p.set_defaults(func=cmd_map)
 
 
+def _add_figures(subparsers) -> None:
+    p = subparsers.add_parser(
+        "figures", help="our versions of the paper's figures (maps, modes, the six runs, the panel study)",
+        description="Write our version of each figure of Jing & Kanso (2012) that is within the model: the two- "
+                    "and three-link stability maps (max Re lambda as a colour field, the stable set outlined, the "
+                    "paper's six points labelled), the dominant modes, the six nonlinear runs (one six-panel "
+                    "figure per quantity) and what a panel count gives (swimmer/paper_figures.py).", epilog=UNITS)
+    p.add_argument("--out", required=True, metavar="DIR", help="folder to write into (created; required)")
+    p.add_argument("--format", default="png", choices=paper_figures.FORMATS, help="file format (default: png)")
+    p.add_argument("--grid", default="paper", choices=tuple(paper_figures.GRIDS),
+                   help="map resolution: the paper's (b step 0.01; about 5 minutes the first time, then cached) "
+                        "or coarse, for a quick look (default: paper)")
+    p.set_defaults(func=cmd_figures)
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    """``swimmer figures``: the paper's figures, ours."""
+    out = check_folder("--out", args.out)
+    for path in paper_figures.write_all(out, args.format, args.grid):
+        print(path)
+    return EXIT_OK
+
+
 def parse_range(spec: str, name: str) -> np.ndarray:
     """``"start:stop:step"`` (inclusive of ``stop``) or a single value, as an increasing array.
 
@@ -512,6 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_paper_runs(subparsers)
     _add_stability(subparsers)
     _add_map(subparsers)
+    _add_figures(subparsers)
     _refuse_repeats(parser)
     return parser
 

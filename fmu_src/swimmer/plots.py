@@ -38,11 +38,11 @@ def _figure(rows: int = 1, height_ratios=None, size=(7.0, 5.0)):
 
 
 def _save(fig: Figure, path, title: str) -> Path:
-    """Write ``fig`` as a PNG to ``path``, then close it; return the path."""
+    """Write ``fig`` to ``path`` (the format from its suffix: PNG by default), then close it; return the path."""
     if title:
         fig.suptitle(title)
     path = Path(path)
-    fig.savefig(path, format="png", dpi=DPI)
+    fig.savefig(path, format=path.suffix.lstrip(".").lower() or "png", dpi=DPI)
     fig.clear()  # drop the artists; the figure was never known to pyplot, so nothing else holds it
     return path
 
@@ -186,7 +186,7 @@ def plot_mode(b: float, l: float, mode: np.ndarray, frequency: float, path, ampl
     ax.set_ylabel("across")
     ax.set_title(rf"mode of frequency {frequency:.6g}: $\theta$ = " + ", ".join(f"{v / scale:+.3f}" for v in shape),
                  fontsize="small")
-    ax.legend(loc="best", fontsize="small")
+    fig.legend(loc="outside lower center", ncol=2, fontsize="small")  # never over the links
     ax.grid(alpha=0.3)
     return _save(fig, path, title)
 
