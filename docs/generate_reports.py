@@ -159,10 +159,10 @@ def fmu_summary_row(entry: dict) -> list:
     checks = entry.get("checks", [])
     ran = [c for c in checks if c["status"] in ("pass", "FAIL")]
     passed = sum(c["status"] == "pass" for c in ran)
-    drifts = [c for c in checks if c["check"].startswith("conservation:") and c["figure"] is not None]
-    worst = max(drifts, key=lambda c: c["figure"], default=None)
+    drifts = [c for c in checks if c["check"].startswith("conservation:") and c["value"] is not None]
+    worst = max(drifts, key=lambda c: c["value"], default=None)
     worst_text = "-" if worst is None else f"{number(worst['figure'])} ({worst['check'].split(': ', 1)[1]})"
-    ratios = [number(c["figure"]) for c in checks if c["check"].startswith("linearised reference")]
+    ratios = [number(c["value"]) for c in checks if c["check"].startswith("linearised reference")]
     point = f"b = {entry.get('b', '-')}" + (f", k = {entry['k']}" if entry.get("k") else "")
     total = entry.get("timings_s", {}).get("total")
     return [entry.get("model") or relative(entry["fmu"]), point, f"{passed}/{len(ran)}", entry.get("verdict", "-"),
@@ -188,9 +188,9 @@ def fmu_section(entry: dict) -> list[str]:
                      f"frequencies {freq}")
     lines.append("")
     if entry.get("checks"):
-        rows = [[c["status"], c["check"], c["scenario"], number(c["figure"]), c["threshold"], c.get("note", "")]
+        rows = [[c["status"], c["check"], c["scenario"], number(c["value"]), c["threshold"], c.get("note", "")]
                 for c in entry["checks"]]
-        lines += table(["status", "check", "scenario", "figure", "threshold", "note"], rows) + [""]
+        lines += table(["status", "check", "scenario", "value", "threshold", "note"], rows) + [""]
     if entry.get("timings_s"):
         lines += table(["time", "seconds"], [[k, f"{v:.1f}"] for k, v in entry["timings_s"].items()]) + [""]
     return lines

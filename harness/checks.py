@@ -1,10 +1,10 @@
-"""The checks: each turns scenario outcomes into a figure, a threshold and a verdict.
+"""The checks: each turns scenario outcomes into a value, a threshold and a verdict.
 
 This docstring is the one place where the thresholds are explained: what each measures, why it has
 its value, and what that value rests on. The README, ``harness/README.md`` and ``harness.scenarios``
 link here; the runs themselves are described in ``harness.scenarios``; the figures of the last
-validation are in ``docs/validation.md``. A check passes (``pass``) when its figure meets its
-threshold; it fails (``FAIL``) when it does not, or when its run did not complete (the figure is then
+validation are in ``docs/validation.md``. A check passes (``pass``) when its value meets its
+threshold; it fails (``FAIL``) when it does not, or when its run did not complete (the value is then
 what the run reached, or none); it is ``skip`` when the point does not allow it and ``n/a`` when the
 FMU declares it does not offer what it tests. An FMU passes when every check that ran passed.
 
@@ -14,7 +14,7 @@ the energy of each ``paper`` run).
     ``|E(0)|``, of the linear momentum ``(px, py)`` against ``|p(0)|``, and of the angular momentum
     ``h`` against ``|p(0)|`` times the body length ``2 (N-1) l + 2`` (``drifts``, the core's
     ``swimmer.simulate.drift``; a zero reference leaves that drift absolute). These runs use
-    rtol = 1e-12 (``scenarios.RTOL_CONSERVATION``), so that the figure measures the model's
+    rtol = 1e-12 (``scenarios.RTOL_CONSERVATION``), so that the value measures the model's
     conservation, not the integrator's tolerance.
     *Why 1e-8*: in a model that conserves exactly, the drift is integration error, proportional to
     rtol (the core's conservation tests, ``tests/test_dynamics_conservation.py``, show it linear in
@@ -31,7 +31,7 @@ the energy of each ``paper`` run).
     core's exact Jacobian, ``harness.reference``), the FMU is started at ``eta_e + eps d`` for
     ``eps`` = 2e-3 and 1e-3 (``scenarios.EPSILONS``); the error of a run is the largest deviation,
     over the state's components and the times up to T = 80, from ``expm(A t) eps d``
-    (``linear_error``). The figure is the ratio of the two errors.
+    (``linear_error``). The value is the ratio of the two errors.
     *Why this window*: an FMU with the reference's linear dynamics differs from it by the
     nonlinear terms, ``O(eps^2)``: the error falls by 4 when ``eps`` halves. An FMU whose linear
     dynamics differ has an ``O(eps)`` error, a ratio near 2 (planted fault: the added mass of
@@ -126,15 +126,18 @@ GROWTH = 2.0  #: "bounded": max |theta1| over the second half at most this times
 class Check:
     """One check's result: ``passed`` is ``None`` for a check that was not run: skipped (the
     point does not allow it), or not applicable (``applicable`` false: the FMU declares it does
-    not offer what the check tests); ``figure`` is ``None`` when its run did not complete."""
+    not offer what the check tests); ``value`` is ``None`` when its run did not complete. ``note``
+    explains the verdict; ``info`` is information beside it that is not part of it (the paper runs'
+    nonlinear against linear verdicts)."""
 
     name: str
     scenario: str
-    figure: float | None
+    value: float | None
     threshold: str
     passed: bool | None
     note: str = ""
     applicable: bool = True
+    info: str = ""
 
     @property
     def status(self) -> str:
@@ -143,8 +146,8 @@ class Check:
         return "pass" if self.passed else "FAIL"
 
     def as_dict(self) -> dict:
-        return {"check": self.name, "scenario": self.scenario, "figure": self.figure, "threshold": self.threshold,
-                "passed": self.passed, "status": self.status, "note": self.note}
+        return {"check": self.name, "scenario": self.scenario, "value": self.value, "threshold": self.threshold,
+                "passed": self.passed, "status": self.status, "note": self.note, "info": self.info}
 
 
 def _incomplete(name: str, outcome: Outcome, threshold: str) -> Check:
@@ -238,8 +241,8 @@ def steps(base: Outcome, other: Outcome, fmu: SwimmerFMU) -> Check:
     index = np.clip(np.searchsorted(tb, to), 0, len(tb) - 1)
     common = np.abs(tb[index] - to) <= 1e-9
     names = fmu.state_names + ["E", "px", "py", "h"]
-    figure = max(_scaled_difference(base[n][index[common]], other[n][common]) for n in names)
-    return Check(name, other.scenario.name, figure, threshold, figure <= SAME,
+    value = max(_scaled_difference(base[n][index[common]], other[n][common]) for n in names)
+    return Check(name, other.scenario.name, value, threshold, value <= SAME,
                  f"compared at the {int(common.sum())} common times")
 
 
@@ -252,9 +255,9 @@ def torque_work(outcome: Outcome, fmu: SwimmerFMU, torque: dict) -> Check:
     E = outcome["E"]
     work = sum(tau * (outcome[f"theta{i}"] - outcome[f"theta{i}"][0]) for i, tau in
                enumerate(torque.values(), start=1))
-    figure = float(np.max(np.abs(E - E[0] - work)) / (abs(E[0]) or 1.0))
+    value = float(np.max(np.abs(E - E[0] - work)) / (abs(E[0]) or 1.0))
     moved = float(np.max(np.abs(work)))
-    return Check(name, outcome.scenario.name, figure, threshold, figure <= DRIFT and moved > 0,
+    return Check(name, outcome.scenario.name, value, threshold, value <= DRIFT and moved > 0,
                  f"relative to |E(0)|; the torques' work reaches {moved:.3g}")
 
 
@@ -268,9 +271,9 @@ def input_timing(base: Outcome, late: Outcome, fmu: SwimmerFMU, at: float) -> Ch
             return _incomplete(name, outcome, threshold)
     t = late["time"]
     before, after = t <= at + 1e-9, np.argmax(t > at + 1e-9)
-    figure = max(float(np.max(np.abs(late[n][before] - base[n][before]))) for n in fmu.state_names)
+    value = max(float(np.max(np.abs(late[n][before] - base[n][before]))) for n in fmu.state_names)
     changed = any(late[n][after] != base[n][after] for n in fmu.state_names)
-    return Check(name, late.scenario.name, figure, threshold, figure == 0.0 and changed,
+    return Check(name, late.scenario.name, value, threshold, value == 0.0 and changed,
                  f"largest difference up to t={at:g}; " + ("differs" if changed else "does not differ")
                  + f" at t={t[after]:g}")
 
@@ -289,9 +292,9 @@ def state(outcome: Outcome) -> list[Check]:
                              f"{repeat['error']['call']} failed: {repeat['error']['message']}"))
             continue
         start = len(outcome["time"]) - len(repeat["time"])
-        figure = max(float(np.max(np.abs(np.array(v) - outcome[n][start:]))) for n, v in repeat["values"].items())
+        value = max(float(np.max(np.abs(np.array(v) - outcome[n][start:]))) for n, v in repeat["values"].items())
         exact = all(v == outcome.result["values"][n][start:] for n, v in repeat["values"].items())
-        out.append(Check(name, outcome.scenario.name, figure, "== 0", exact,
+        out.append(Check(name, outcome.scenario.name, value, "== 0", exact,
                          f"{len(repeat['time'])} communication points after t={repeat['time'][0]:g}"))
     return out
 
@@ -334,7 +337,7 @@ def paper(outcome: Outcome, fmu: SwimmerFMU, linear_stable: bool) -> Check:
     energy = drifts(outcome, fmu)["E"]
     is_bounded, growth = bounded(outcome)
     peak = float(np.max(np.abs(outcome["theta1"])))
-    note = (f"nonlinear: {'bounded' if is_bounded else 'growing'} (max |theta1| {peak:.3g} rad; second half / "
+    info = (f"nonlinear: {'bounded' if is_bounded else 'growing'} (max |theta1| {peak:.3g} rad; second half / "
             f"first half {growth:.3g}); linear: {'stable' if linear_stable else 'unstable'}; "
-            f"{'agree' if is_bounded == linear_stable else 'DISAGREE'}")
-    return Check(name, outcome.scenario.name, energy, threshold, energy <= DRIFT, note)
+            f"{'agree' if is_bounded == linear_stable else 'disagree'}")
+    return Check(name, outcome.scenario.name, energy, threshold, energy <= DRIFT, info=info)

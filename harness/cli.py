@@ -7,10 +7,10 @@
 more) in a fresh process, where no swimmer code is loaded before the FMUs' own.
 
 Before any work it refuses a file given twice and checks that every output path can be written
-(its folder exists or can be created, and a file can be made in it). With several FMUs the HTML
-reports go to ``DIR/<model name>/``, ``DIR/<model name>-2/`` for a second FMU of the same name, and
-so on. The JSON report lists the FMUs in the command line's order, keyed by path (see
-``harness.report.document``).
+(its folder exists or can be created, and a file can be made in it). The HTML reports go to
+``DIR/<model name>/``, ``DIR/<model name>-2/`` for a second FMU of the same name, and so on, with
+``DIR/index.html`` over all of them (the same layout for one FMU or many). The JSON report lists
+the FMUs in the command line's order, keyed by path (see ``harness.report.document``).
 
 Exit status: 0 if every check passed, 1 if a check failed, 2 if an FMU could not be validated
 (not an FMU, variables missing, it does not start, hangs or crashes) or the arguments are wrong
@@ -146,14 +146,17 @@ def _run(args) -> int:
                 print(f"harness: error: {err}", file=sys.stderr)
                 status = EXIT_UNUSABLE
                 entries[i] = reports.unfinished_entry(Path(path).resolve(), names[i], "UNUSABLE", str(err))
+                if args.html is not None:
+                    reports.write_index(args.html, entries, labels)
                 continue
             print(reports.table(result), flush=True)
             page = None
-            if args.html is not None:
-                folder = args.html / folders[i] if len(args.fmus) > 1 else args.html
-                page = reports.write_html(result, folder)
+            if args.html is not None:  # one folder per FMU, one index over them, for one FMU as for many
+                page = reports.write_html(result, args.html / folders[i])
                 print(f"  report: {page}")
             entries[i] = reports.entry(result, page)
+            if args.html is not None:
+                reports.write_index(args.html, entries, labels)
             if not result.passed and status == EXIT_PASS:
                 status = EXIT_FAIL
         current = None
@@ -168,6 +171,8 @@ def _run(args) -> int:
             entries[j] = reports.unfinished_entry(Path(args.fmus[j]).resolve(), names[j], why)
         if current is not None:
             print(f"  {labels[current]}: INCOMPLETE (interrupted by {name})", flush=True)
+        if args.html is not None:
+            reports.write_index(args.html, entries, labels)
         written = _write_json(reports, args, entries, EXIT_SIGNAL.get(name, 130), name)
         _summary(entries, labels)
         where = f": partial report written to {args.json}" if written else ""

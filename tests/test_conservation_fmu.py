@@ -36,7 +36,7 @@ def test_fmu_conserves_energy_and_momenta(fmus, n_links, b, k, which):
     scenario = Scenario(f"{which}/b={b}", values, outputs=("E", "px", "py", "h", "Omega", "T_fluid", *shape))
     outcome = run_one(fmu, scenario, timeout=300)
     found = checks.conservation(outcome, fmu, which)
-    assert [c.passed for c in found] == [True] * 3, [(c.name, c.figure, c.note) for c in found]
+    assert [c.passed for c in found] == [True] * 3, [(c.name, c.value, c.note) for c in found]
     moved = {name: float(np.ptp(outcome[name])) for name in ("Omega", "T_fluid", *shape)}
     assert outcome["time"][-1] == 80.0 and len(outcome["time"]) == 8001, outcome["time"][-1]
     assert all(moved[name] >= 0.1 for name in ("Omega", *shape)) and moved["T_fluid"] >= 1e-3, moved

@@ -36,7 +36,7 @@ def test_harness_passes_the_three_fmus_and_writes_its_reports(fmus, tmp_path):
     for model, entry in report.items():
         assert entry["passed"] is True
         for check in entry["checks"]:
-            assert {"check", "figure", "threshold", "passed", "status", "note"} <= set(check)
+            assert {"check", "value", "threshold", "passed", "status", "note", "info"} <= set(check)
             assert check["status"] == "pass", (model, check)
         names = " ".join(c["check"] for c in entry["checks"])
         for family in ("conservation: energy", "conservation: linear momentum", "conservation: angular momentum",
@@ -44,12 +44,20 @@ def test_harness_passes_the_three_fmus_and_writes_its_reports(fmus, tmp_path):
                        "the host process exits cleanly"):
             assert family in names, (model, family)
     linear = [c for c in report["Swimmer3"]["checks"] if c["check"].startswith("linearised")]
-    assert len(linear) == 3 and all(3.9 < c["figure"] < 4.1 for c in linear)  # O(eps^2), three modes
+    assert len(linear) == 3 and all(3.9 < c["value"] < 4.1 for c in linear)  # O(eps^2), three modes
     paper = [c for c in report["Swimmer2"]["checks"] if c["check"].startswith("paper run")]
-    assert len(paper) == 6 and all("linear: " in c["note"] and "nonlinear: " in c["note"] for c in paper)
-    for model in report:
+    assert len(paper) == 6 and all("linear: " in c["info"] and "nonlinear: " in c["info"] for c in paper)
+    index = (tmp_path / "html" / "index.html").read_text()
+    for model, entry in report.items():
         page = (tmp_path / "html" / model / "index.html").read_text()
         assert "PASS" in page and "<table>" in page
+        run_checks = [c for c in entry["checks"] if c["passed"] is not None]
+        assert entry["summary"] == f"{len(run_checks)} of {len(run_checks)} checks passed"
+        assert f"<strong>{entry['summary']}.</strong>" in page and f"{model}/index.html" in index
+        origin = entry["provenance"]
+        assert len(origin["fmu_sha256"]) == 64 and origin["fmu_sha256"] in page
+        assert {"date", "python", "fmpy", "numpy", "scipy"} <= set(origin)
+        assert str(tmp_path) not in page  # paths relative to the report
         for png in ("trajectory.png", "angles.png", "energy.png", "linear_error.png"):
             assert (tmp_path / "html" / model / png).stat().st_size > 5000
 

@@ -79,7 +79,7 @@ def _json(tmp):
 
 def then_same_names(run, tmp, fmus):
     report = _json(tmp)
-    assert report["layout"] == 2 and report["passed"] is False and report["exit_status"] == 1
+    assert report["layout"] == 3 and report["passed"] is False and report["exit_status"] == 1
     good, bad = report["fmus"]
     assert (good["fmu"], good["model"], good["passed"]) == (str(fmus[1].resolve()), "Swimmer1", True)
     assert (bad["fmu"], bad["model"], bad["passed"]) == (str((tmp / "broken" / "Swimmer1.fmu").resolve()),
@@ -104,7 +104,7 @@ def then_unstable(run, tmp, fmus):
     checks = {c["check"]: c for c in entry["checks"]}
     assert checks["linearised reference at b=0.5"]["status"] == "skip"
     linear = [c for name, c in checks.items() if name.startswith("linearised reference at b=2: mode 1")]
-    assert len(linear) == 1 and linear[0]["status"] == "pass" and 3.9 < linear[0]["figure"] < 4.1
+    assert len(linear) == 1 and linear[0]["status"] == "pass" and 3.9 < linear[0]["value"] < 4.1
     assert "linear at b=2/mode1/0.001" in entry["scenarios"]
 
 
@@ -117,7 +117,7 @@ def then_no_state(run, tmp, fmus):
     assert all('canGetAndSetFMUstate="false"' in c["note"] for c in state)
     assert "state" not in entry["scenarios"]  # the only scenario that saves a state (fmi2GetFMUstate)
     exits = next(c for c in entry["checks"] if c["check"] == "the host process exits cleanly")
-    assert exits["figure"] == len(entry["scenarios"])
+    assert exits["value"] == len(entry["scenarios"])
 
 
 #: fault, how to make the command line (fmus, tmp) -> args, exit status, pattern (stdout + stderr), more checks
