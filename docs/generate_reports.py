@@ -56,7 +56,7 @@ def table(header: list[str], rows: list[list]) -> list[str]:
 
 
 def number(value) -> str:
-    """A check's figure: ``-`` for none, counts as integers, else four significant digits."""
+    """A check's value: ``-`` for none, counts as integers, else four significant digits."""
     if value is None:
         return "-"
     value = float(value)
@@ -161,7 +161,7 @@ def fmu_summary_row(entry: dict) -> list:
     passed = sum(c["status"] == "pass" for c in ran)
     drifts = [c for c in checks if c["check"].startswith("conservation:") and c["value"] is not None]
     worst = max(drifts, key=lambda c: c["value"], default=None)
-    worst_text = "-" if worst is None else f"{number(worst['figure'])} ({worst['check'].split(': ', 1)[1]})"
+    worst_text = "-" if worst is None else f"{number(worst['value'])} ({worst['check'].split(': ', 1)[1]})"
     ratios = [number(c["value"]) for c in checks if c["check"].startswith("linearised reference")]
     point = f"b = {entry.get('b', '-')}" + (f", k = {entry['k']}" if entry.get("k") else "")
     total = entry.get("timings_s", {}).get("total")
@@ -200,7 +200,7 @@ def validation_page(report: dict, run: dict[str, str], command: str) -> list[str
     fmus = report.get("fmus", [])
     lines = ["# Validation results", "", *generated_banner(command),
              "What the validation harness (`harness validate`) found for the FMUs below: for each FMU and check, "
-             f"the figure, the threshold and the verdict. {CHECKS_LINK} explains each threshold and why it has "
+             f"the value, the threshold and the verdict. {CHECKS_LINK} explains each threshold and why it has "
              "its value; `harness/scenarios.py` describes the runs; the README says how to run the harness.", "",
              "## The run", "", *key_values(run),
              f"- overall: passed {report.get('passed')}, complete {report.get('complete')}, "
