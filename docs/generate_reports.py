@@ -188,9 +188,10 @@ def fmu_section(entry: dict) -> list[str]:
                      f"frequencies {freq}")
     lines.append("")
     if entry.get("checks"):
-        rows = [[c["status"], c["check"], c["scenario"], number(c["value"]), c["threshold"], c.get("note", "")]
-                for c in entry["checks"]]
-        lines += table(["status", "check", "scenario", "value", "threshold", "note"], rows) + [""]
+        rows = [[c["status"], c["check"], c["scenario"], number(c["value"]), c["threshold"], c.get("note", ""),
+                 c.get("info", "")] for c in entry["checks"]]
+        lines += table(["status", "check", "scenario", "value", "threshold", "note",
+                        "information (not part of the verdict)"], rows) + [""]
     if entry.get("timings_s"):
         lines += table(["time", "seconds"], [[k, f"{v:.1f}"] for k, v in entry["timings_s"].items()]) + [""]
     return lines
