@@ -301,9 +301,17 @@ def _experiment(root: ET.Element) -> tuple[float, float | None, float | None]:
     if experiment is None:
         return 0.0, None, None
     algorithm = experiment.find(".//osp:FixedStepAlgorithm", NS)
-    step = None if algorithm is None else float(algorithm.get("baseStepSize"))
+
+    def number(text, what):
+        try:
+            return float(text)
+        except (TypeError, ValueError):
+            raise SystemError(f"the default experiment's {what} must be a number, got {text!r}") from None
+
+    step = None if algorithm is None else number(algorithm.get("baseStepSize"), "baseStepSize")
     stop = experiment.get("stopTime")
-    return float(experiment.get("startTime", 0.0)), None if stop is None else float(stop), step
+    return (number(experiment.get("startTime", 0.0), "startTime"), None if stop is None else number(stop, "stopTime"),
+            step)
 
 
 # -- the masters ---------------------------------------------------------------------------------

@@ -169,6 +169,8 @@ def _rewrite(ssp, tmp_path, old: str, new: str):
     ('source="resources/Controller2.fmu"', 'source="resources/Controller9.fmu"', "its FMU "
      "'resources/Controller9.fmu' is not in the archive"),
     ('<ssd:Elements>', '<ssd:Elementz>', "not a valid SSP 1.0 description"),
+    ('baseStepSize="0.0125"', 'baseStepSize="fast"', "the default experiment's baseStepSize must be a number, "
+     "got 'fast'"),
 ])
 def test_a_wrong_description_is_refused_with_a_clear_error(ssp, tmp_path, old, new, message):
     bad = _rewrite(ssp, tmp_path, old, new)
