@@ -10,6 +10,7 @@ from swimmer.maps import (
     bluff_threshold,
     boundaries,
     fluid_table,
+    fluid_threshold,
     q_coefficients,
     stability_edge,
     stability_map,
@@ -163,19 +164,10 @@ def test_stability_edge_is_the_tongue_tip_and_the_fluid_s_bluff_threshold():
     """The two-link tongue closes at b = 0.7469751 (k = 0.1121823); the bluff region opens at
     b = 1.6637069, for every k in [0, 2] at once, where the straight chain's M_uu = M_vv: a property of
     the fluid and the body alone."""
-    from scipy.optimize import brentq
-
-    from swimmer.added_mass import added_mass
-    from swimmer.mass_matrix import generalised_parts
-
     lo, hi, (tip,) = stability_edge(0.74, 0.75, 2, xtol=1e-7)
     assert hi - lo <= 1e-7 and lo == pytest.approx(0.7469751, abs=2e-7)
     assert tip[1] - tip[0] < 1e-6 and tip[0] == pytest.approx(0.1121823, abs=1e-6)
     lo, hi, (whole,) = stability_edge(1.65, 1.70, 2, k_max=2.0, xtol=1e-7)
     assert whole == (0.0, 2.0)
 
-    def m_uu_minus_m_vv(b):
-        body, fluid = generalised_parts(b, 1.1, np.zeros(1), added_mass(b, 1.1, np.zeros(1)))
-        return (body + fluid)[0, 0] - (body + fluid)[1, 1]
-
-    assert lo <= brentq(m_uu_minus_m_vv, 1.2, 2.5, xtol=1e-10) <= hi + 1e-9
+    assert lo <= fluid_threshold(2) <= hi + 1e-9

@@ -27,10 +27,13 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import brentq
 
 from . import cache
+from .added_mass import added_mass
 from .defaults import ADDED_MASS_TOL, L
 from .linear import CoastData, Stability, analyse, coast_data, jacobian, jacobian_parts
+from .mass_matrix import generalised_parts
 from .params import check_chain, warn_unvalidated_b
 
 LOG = logging.getLogger(__name__)
@@ -348,6 +351,18 @@ def stability_edge(lo: float, hi: float, n_links: int, l: float = L, k_max: floa
         else:
             hi, at_hi = mid, at_mid
     return lo, hi, at_lo or at_hi
+
+
+def fluid_threshold(n_links: int, l: float = L, method: str = "bie", lo: float = 1.2, hi: float = 4.5) -> float:
+    """The ``b`` in ``[lo, hi]`` where the straight chain's ``M_uu = M_vv`` (body and fluid together),
+    to 1e-10: for two links, where the bluff region opens for every ``k`` at once (``stability_edge``)."""
+    theta = np.zeros(n_links - 1)
+
+    def difference(b: float) -> float:
+        body, fluid = generalised_parts(b, l, theta, added_mass(b, l, theta, method))
+        return (body + fluid)[0, 0] - (body + fluid)[1, 1]
+
+    return float(brentq(difference, lo, hi, xtol=1e-10))
 
 
 @dataclass(frozen=True)

@@ -30,13 +30,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from scipy.optimize import brentq
 
 from . import linear, maps, plots
-from .added_mass import added_mass
 from .defaults import PAPER_B, PAPER_K, PAPER_T_END, PAPER_THETA1, L
 from .dynamics import Swimmer
-from .mass_matrix import generalised_parts
 from .simulate import simulate
 
 FORMATS = ("png", "svg", "pdf")
@@ -183,14 +180,10 @@ def panel_study(folder: Path, fmt: str, grid: dict) -> Path:
     counts = grid["panels"]
 
     def slower_frequency(method):
-        values = np.linalg.eigvals(linear.jacobian(linear.coast_data(0.1, L, 2, method), [0.35]))
-        return min(abs(v.imag) for v in values if abs(v.imag) > 1e-9)
+        return linear.analyse(linear.jacobian(linear.coast_data(0.1, L, 2, method), [0.35])).frequency
 
     def bluff(method):
-        def difference(b):
-            body, fluid = generalised_parts(b, L, np.zeros(1), added_mass(b, L, np.zeros(1), method))
-            return (body + fluid)[0, 0] - (body + fluid)[1, 1]
-        return brentq(difference, 1.2, 2.5, xtol=1e-10)
+        return maps.fluid_threshold(2, L, method)
 
     fig, axes = _figure((10.0, 4.0), 1, 2)
     for ax, f, label, paper in ((axes[0, 0], slower_frequency, r"$\mu_1$ at b = 0.1, k = 0.35 ($U/a$)", 0.205),
