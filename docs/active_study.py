@@ -13,15 +13,19 @@ long runs (for trying the script, not for the page).
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import matplotlib
-import numpy as np
-from scipy.optimize import brentq
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as every entry point: threaded BLAS
+# changes the surrogate's last bits, and the surrogate goes into the shared cache (docs/fmi_notes.md#openblas-threads)
+
+import matplotlib  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.optimize import brentq  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

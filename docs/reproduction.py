@@ -12,18 +12,19 @@ disagreement is a finding.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-from scipy.optimize import brentq
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as every entry point: threaded BLAS
+# changes the surrogate's last bits, and the surrogate goes into the shared cache (docs/fmi_notes.md#openblas-threads)
+
+import numpy as np  # noqa: E402
 
 from swimmer import linear, maps
-from swimmer.added_mass import added_mass
 from swimmer.defaults import PAPER_B, PAPER_K, PAPER_THETA1, L
 from swimmer.dynamics import Swimmer
-from swimmer.mass_matrix import generalised_parts
 from swimmer.simulate import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,17 +43,7 @@ def verdict(stable: bool) -> str:
 
 def slowest_frequency(b: float, k: float, method: str = "bie") -> float:
     """The smallest nonzero |Im lambda| of the two-link coast (the paper's mu_1)."""
-    values = np.linalg.eigvals(linear.jacobian(linear.coast_data(b, L, 2, method), [k]))
-    return float(min(abs(v.imag) for v in values if abs(v.imag) > 1e-9))
-
-
-def fluid_threshold(n_links: int, method: str = "bie") -> float:
-    """The b > 1 where the straight chain's M_uu = M_vv (body and fluid together)."""
-    def difference(b):
-        theta = np.zeros(n_links - 1)
-        body, fluid = generalised_parts(b, L, theta, added_mass(b, L, theta, method))
-        return (body + fluid)[0, 0] - (body + fluid)[1, 1]
-    return brentq(difference, 1.2, 4.5, xtol=1e-10)
+    return linear.analyse(linear.jacobian(linear.coast_data(b, L, 2, method), [k])).frequency
 
 
 def main() -> int:
@@ -125,8 +116,8 @@ def main() -> int:
     # -- two links: the map --------------------------------------------------------------------------
     tip_lo, tip_hi, (tip,) = maps.stability_edge(0.74, 0.75, 2, xtol=1e-9)
     bluff_lo, bluff_hi, (whole,) = maps.stability_edge(1.65, 1.70, 2, k_max=2.0, xtol=1e-9)
-    fluid2 = fluid_threshold(2)
-    panel2 = {p: fluid_threshold(2, f"panels:{p}") for p in PANELS}
+    fluid2 = maps.fluid_threshold(2)
+    panel2 = {p: maps.fluid_threshold(2, method=f"panels:{p}") for p in PANELS}
     interval = maps.stable_intervals(0.1, 2)[0]
     md += ["## Two links: the stability map", ""]
     md += table(["claim", "paper", "ours", "verdict", "from"], [
@@ -149,8 +140,8 @@ def main() -> int:
     # -- three links ---------------------------------------------------------------------------------
     slender_lo, slender_hi, (slender,) = maps.stability_edge(0.93, 0.95, 3, k_max=2.0, xtol=1e-7)
     bluff3_lo, _, (bluff3,) = maps.stability_edge(2.5, 2.6, 3, k_max=2.0, xtol=1e-7)
-    fluid3 = fluid_threshold(3)
-    panel3 = {p: fluid_threshold(3, f"panels:{p}") for p in (8, 16, 64)}
+    fluid3 = maps.fluid_threshold(3)
+    panel3 = {p: maps.fluid_threshold(3, method=f"panels:{p}") for p in (8, 16, 64)}
     md += ["## Three links, k1 = k2", ""]
     md += table(["claim", "paper", "ours", "verdict", "from"], [
         ["C89: a third stable region for b >= 3.23 (l.412)", "3.23",
@@ -178,7 +169,10 @@ def main() -> int:
     ])
     md += ["", "Accuracy: the brackets in b are 1e-9 (two links) and 1e-7 (three links), and the digits are printed "
            "to them. The boundary polynomials come from fluid data resolved to 1e-10 (relative); how that error "
-           "moves a tip has not been propagated.", "",
+           "moves a tip has not been propagated. One sensitivity was measured: fluid data computed with threaded "
+           "BLAS (last bits different) moved the three-link tip from 0.939445 to 0.939447, and left the two-link "
+           "numbers unchanged to the digits shown. This page is computed with one BLAS thread, as the FMUs and "
+           "the `swimmer` command are.", "",
            "Not yet covered here: the three-link volume's second, smaller region and its mode type (C87, C91, C93; "
            "docs/findings.md has our volume), "
            "the figures, and the method claims (C1-C60).", "",
