@@ -506,22 +506,17 @@ def figures(folder: Path, header: list[str], rows: np.ndarray, title: str) -> li
         ax.plot(col["swimmer.x"], col["swimmer.y"])
         ax.set(xlabel="x / a", ylabel="y / a", title="path of link 0's centre")
         save(fig, "trajectory.png")
-    angles = [n for n in header if n.startswith("swimmer.theta") or n == "swimmer.beta"]
-    if angles:
-        fig, ax = plt.subplots(figsize=(7, 3.5))
-        for name in angles:
-            ax.plot(t, col[name], label=name.split(".", 1)[1])
-        ax.set(xlabel="t / (a/U)", ylabel="rad", title="hinge angles and heading")
-        ax.legend()
-        save(fig, "angles.png")
-    torques = [n for n in header if n.startswith("controller.tau")]
-    if torques:
-        fig, ax = plt.subplots(figsize=(7, 3.5))
-        for name in torques:
-            ax.plot(t, col[name], label=name.split(".", 1)[1])
-        ax.set(xlabel="t / (a/U)", ylabel="rho pi a^2 U^2", title="hinge torques")
-        ax.legend()
-        save(fig, "torques.png")
+    for names, ylabel, title, file in (
+            ([n for n in header if n.startswith("swimmer.theta") or n == "swimmer.beta"], "rad",
+             "hinge angles and heading", "angles.png"),
+            ([n for n in header if n.startswith("controller.tau")], "rho pi a^2 U^2", "hinge torques", "torques.png")):
+        if names:
+            fig, ax = plt.subplots(figsize=(7, 3.5))
+            for name in names:
+                ax.plot(t, col[name], label=name.split(".", 1)[1])
+            ax.set(xlabel="t / (a/U)", ylabel=ylabel, title=title)
+            ax.legend()
+            save(fig, file)
     return written
 
 
