@@ -134,7 +134,8 @@ def _fill(text: str, name: str, n_links: int, tables, categories: dict) -> str:
         for kind, table in tables for v in table)
     listed = "\n".join(f"<li><code>{key}</code>: {html.escape(value)}</li>" for key, value in categories.items())
     python = runtime.describe()
-    return (text
+    tail = Path(__file__).with_name("documentation_tail.html").read_text().rstrip("\n")  # the pages' shared end
+    return (text.replace("{tail}", tail)
             .replace("{name}", name).replace("{n_links}", str(n_links))
             .replace("{python}", html.escape(python["python"]))
             .replace("{python_version}", python["python_version"])
