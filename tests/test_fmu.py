@@ -7,6 +7,7 @@ FMUs share the interpreter's modules, and this test process has the core importe
 
 import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -510,8 +511,11 @@ def c_host(fmus, tmp_path_factory):
 @pytest.mark.parametrize("n_links", [1, 2, 3])
 def test_a_c_host_runs_the_fmu_with_a_clean_environment(fmus, c_host, tmp_path, n_links):
     """No LD_PRELOAD, PYTHONHOME or PYTHONPATH: the FMU starts the Python it was built with, and the
-    host exits with status 0 and the numbers of a Python host (fmpy)."""
-    run = subprocess.run(["env", "-i", *c_host[n_links]], capture_output=True, text=True, timeout=300)
+    host exits with status 0 and the numbers of a Python host (fmpy). Only ``SWIMMER_CACHE`` is passed:
+    both hosts must read the session's surrogates (under ``env -i`` the FMU would read ``~/.cache``,
+    whose files may come from a process with other BLAS threads, other in the last bits)."""
+    clean = ["env", "-i", f"SWIMMER_CACHE={os.environ['SWIMMER_CACHE']}"]
+    run = subprocess.run([*clean, *c_host[n_links]], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     lines = run.stdout.splitlines()
     assert "exit init status 0" in lines and lines[-1] == "done", run.stdout + run.stderr
