@@ -2,8 +2,9 @@
 
     .venv/bin/python docs/reproduction.py
 
-Every number on the page is computed here, by the package's public functions, in this run (about
-3 minutes with the fluid data cached, 8 cold); the page says which function or command gives each.
+Every number on the page is computed here, by the package's public functions, in this run (35 s with the fluid
+data cached, 2 min 13 s from an empty cache, 2026-12-21; the same page both ways); the page says
+which function or command gives each.
 The paper is ``../shared/paper/jing_kanso_2012.tex``; its claims are numbered as in
 ``docs/paper_claims.md``, the list made from it (C: claims, I: inconsistencies, with the .tex
 line). Every id of that list gets a verdict here, or the script stops without writing the page.
