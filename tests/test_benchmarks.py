@@ -2,7 +2,9 @@
 
 Targets from the issue, read off the benchmark table rather than asserted: M_added for two links
 at accuracy 1e-10 under 5 ms at b = 0.1 (and its time at b = 0.01); one two-link T = 80 run at
-rtol 1e-10 under 2 s. Compare ratios within one run: the machine is shared.
+rtol 1e-10 under 2 s. One point of a finite-perturbation sweep (issue 14: a 64 x 64 map within 45
+minutes on this machine's two workers, 0.66 s per point). Compare ratios within one run: the
+machine is shared.
 """
 
 import numpy as np
@@ -11,6 +13,7 @@ import pytest
 from swimmer.added_mass import Method, added_mass, choose_nodes
 from swimmer.cli import parse_range
 from swimmer.dynamics import Swimmer
+from swimmer.finite import finite_run
 from swimmer.inertia_model import ChebyshevInertia
 from swimmer.maps import stability_map
 from swimmer.simulate import simulate
@@ -52,6 +55,15 @@ def test_bench_paper_run_two_links(benchmark):
     run = benchmark.pedantic(simulate, args=(swimmer, y0, 80.0, 0.01, 1e-10), rounds=3, iterations=1)
     benchmark.extra_info["nfev"] = run.nfev
     assert run.t[-1] == 80.0
+
+
+@pytest.mark.parametrize("b, k", [(0.2, 0.35), (0.2, 0.5)], ids=["stays", "departs"])
+def test_bench_finite_perturbation_run(benchmark, b, k):
+    """One point of ``swimmer sweep nonlinear``: eps = 0.01, T = 80, rtol 1e-10, maxima sampled every
+    0.05. Linearly stable (0.35) it runs to the end; unstable (0.5) it stops once departed."""
+    result = benchmark.pedantic(finite_run, args=(b, [k], 0.01), rounds=3, iterations=1)
+    benchmark.extra_info.update(t_reached=result["t_reached"], status=result["status"])
+    assert result["status"] == (0 if k == 0.35 else 1)
 
 
 def test_bench_two_link_map_paper_grid_cold(benchmark, monkeypatch, tmp_path):

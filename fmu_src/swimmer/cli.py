@@ -23,7 +23,6 @@ import argparse
 import csv
 import json
 import logging
-import math
 import os
 import shlex
 import signal
@@ -34,7 +33,19 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, cache, defaults, interrupts, linear, map_file, maps, paper_figures, plots, run_file
+from . import (
+    __version__,
+    cache,
+    cli_sweep,
+    defaults,
+    interrupts,
+    linear,
+    map_file,
+    maps,
+    paper_figures,
+    plots,
+    run_file,
+)
 from .added_mass import Method
 from .defaults import LINEAR_LIMIT, MAX_LINKS, MAX_LINKS_LINEAR, PAPER_B, PAPER_K, PAPER_T_END, RTOL_RANGE
 from .dynamics import Swimmer
@@ -47,6 +58,7 @@ from .params import (
     check_rtol,
     check_stiffness,
     check_vector,
+    parse_range,
 )
 from .simulate import CsvWriter, SimulationError, Trajectory, output_times, simulate
 
@@ -392,33 +404,6 @@ def cmd_figures(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def parse_range(spec: str, name: str) -> np.ndarray:
-    """``"start:stop:step"`` (inclusive of ``stop``) or a single value, as an increasing array.
-
-    Raises ``ValueError`` for an empty, reversed or non-finite range, naming the option.
-    """
-    parts = str(spec).split(":")
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}") from None
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"{name} must be finite, got {spec!r}")
-    if len(values) == 1:
-        return np.array(values)
-    if len(values) != 3:
-        raise ValueError(f"{name} must be START:STOP:STEP or a number, got {spec!r}")
-    start, stop, step = values
-    if step <= 0:
-        raise ValueError(f"{name}: STEP must be > 0, got {spec!r}")
-    if stop < start:
-        raise ValueError(f"{name}: the range {spec!r} is reversed (STOP < START)")
-    count = int(math.floor((stop - start) / step + 1e-9)) + 1
-    if count > 10_000_000:
-        raise ValueError(f"{name}: the range {spec!r} has {count} values, too many")
-    return start + step * np.arange(count)
-
-
 def cmd_map(args: argparse.Namespace) -> int:
     """``swimmer map``: the stability map, its regions and the bluff threshold."""
     n_links = check_n_links(args.links)
@@ -536,6 +521,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_stability(subparsers)
     _add_map(subparsers)
     _add_figures(subparsers)
+    cli_sweep.add_sweep(subparsers, UNITS)
+    cli_sweep.add_animate(subparsers, UNITS)
     _refuse_repeats(parser)
     return parser
 

@@ -30,44 +30,67 @@ _COORDINATES = {
     "k": ("torsional spring stiffness of every hinge", "in units of rho pi a^2 U^2 per rad"),
     "k1": ("torsional spring stiffness of hinge 1", "in units of rho pi a^2 U^2 per rad"),
     "k2": ("torsional spring stiffness of hinge 2", "in units of rho pi a^2 U^2 per rad"),
+    "eps": ("initial perturbation theta1(0) of the coast: the angle of hinge 1 at t = 0", "in rad"),
 }
 
 
 def describe(ds, regions: list[Region], command: str, threshold: float | None = None):
     """A copy of the map ``ds`` (``maps.stability_map``) with the CF attributes and the regions as
     variables; ``command`` is the command line for ``history``."""
-    out = ds.copy()
-    now = dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat()
-    for name, (long_name, comment) in _COORDINATES.items():
-        if name in out.coords:
-            out[name].attrs.update(long_name=long_name, units="1", comment=comment)
-            out[name].encoding["_FillValue"] = None
-    out["stable"].attrs.update(
-        long_name="linear stability of the coast: every eigenvalue of the linearisation on the imaginary axis",
-        units="1", flag_values=np.array([0, 1], dtype=np.int8), flag_meanings="unstable stable",
-        comment="verdict from the characteristic polynomial in lambda^2 (docs/model.md section 10)")
-    out["max_real"].attrs.update(
-        long_name="largest real part of the eigenvalues of the linearisation at the coast", units="1",
-        comment="a growth rate, in units of U/a; 0 where stable, up to rounding")
-    out = out.assign(_region_variables(regions, list(ds["stable"].dims)))
+    out = describe_map_variables(ds.copy())
+    out = out.assign(region_variables(regions, list(ds["stable"].dims)))
     out.attrs.pop("regions", None)
-    links = int(ds.attrs["links"])
-    out.attrs.update({
-        "Conventions": CONVENTIONS,
-        "title": f"Linear stability of the coasting {links}-link elastic swimmer in an ideal fluid"
-                 + (", k1 = k2" if ds.attrs.get("cross_section") else ""),
-        "institution": "swimmer-fmu developers",
-        "source": f"swimmer-fmu {__version__} (swimmer map)",
-        "history": f"{now}: {command}",
-        "references": PAPER_REFERENCE,
-        "date_created": now,
-    })
+    out.attrs.update(global_attributes(map_title(int(ds.attrs["links"]), bool(ds.attrs.get("cross_section"))),
+                                       "swimmer map", command))
     if threshold is not None:
         out.attrs["bluff_threshold_b"] = float(threshold)
     return out
 
 
-def _region_variables(regions: list[Region], dims: list[str]) -> dict:
+def map_title(links: int, cross_section: bool) -> str:
+    """The ``title`` of a linear stability map."""
+    return (f"Linear stability of the coasting {links}-link elastic swimmer in an ideal fluid"
+            + (", k1 = k2" if cross_section else ""))
+
+
+def describe_coordinates(ds):
+    """``ds`` with ``long_name``, ``units`` and ``comment`` on its grid coordinates, and no fill value there."""
+    for name, (long_name, comment) in _COORDINATES.items():
+        if name in ds.coords:
+            ds[name].attrs.update(long_name=long_name, units="1", comment=comment)
+            ds[name].encoding["_FillValue"] = None
+    return ds
+
+
+def describe_map_variables(ds):
+    """``ds`` (with variables ``stable``, ``max_real``) with the CF attributes of a map's variables and coordinates."""
+    describe_coordinates(ds)
+    ds["stable"].attrs.update(
+        long_name="linear stability of the coast: every eigenvalue of the linearisation on the imaginary axis",
+        units="1", flag_values=np.array([0, 1], dtype=np.int8), flag_meanings="unstable stable",
+        comment="verdict from the characteristic polynomial in lambda^2 (docs/model.md section 10)")
+    ds["max_real"].attrs.update(
+        long_name="largest real part of the eigenvalues of the linearisation at the coast", units="1",
+        comment="a growth rate, in units of U/a; 0 where stable, up to rounding")
+    return ds
+
+
+def global_attributes(title: str, program: str, command: str) -> dict:
+    """The CF global attributes: ``Conventions``, ``title``, ``institution``, ``source`` (the software,
+    its version and ``program``), ``history`` (now and ``command``), ``references``, ``date_created``."""
+    now = dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat()
+    return {
+        "Conventions": CONVENTIONS,
+        "title": title,
+        "institution": "swimmer-fmu developers",
+        "source": f"swimmer-fmu {__version__} ({program})",
+        "history": f"{now}: {command}",
+        "references": PAPER_REFERENCE,
+        "date_created": now,
+    }
+
+
+def region_variables(regions: list[Region], dims: list[str]) -> dict:
     """The regions as variables along ``region`` (``maps.Region``'s fields, one value per region)."""
     def variable(values, long_name, units="1", dtype=float, **attrs):
         return ("region", np.array(values, dtype=dtype), {"long_name": long_name, "units": units, **attrs})

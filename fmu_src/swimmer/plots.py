@@ -230,3 +230,43 @@ def plot_volume(ds, path, slices: int = 4) -> None:
     fig.suptitle(f"3 links, l = {ds.attrs['l']:g}: stable (grey)", fontsize="small")
     fig.savefig(path, dpi=120)
     fig.clear()
+
+
+def plot_finite_map(ds, linear, path) -> Path:
+    """PNG of a two-link finite-perturbation store (``swimmer sweep nonlinear``) over the linear map.
+
+    One panel per ``eps``: the turn ``max |beta - beta0|`` as a colour field (capped at the
+    departure threshold, where the runs stop), the linear verdict's stable set outlined
+    (``linear``: ``maps.stability_map`` on the same grid), and the two disagreements marked:
+    linearly stable but departed, linearly unstable but kept its course."""
+    from .finite import departed
+
+    b, k, eps = ds["b"].values, ds["k"].values, ds["eps"].values
+    stable = linear["stable"].values
+    threshold = float(ds.attrs["departure_threshold"])
+    fig = Figure(figsize=(3.6 * len(eps) + 1.2, 3.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(1, len(eps), sharey=True))
+    for ax, i in zip(axes, range(len(eps)), strict=True):
+        gone = departed(ds["status"].values[i])
+        mesh = ax.pcolormesh(b, k, np.minimum(ds["max_beta"].values[i], threshold).T, cmap="viridis", vmin=0,
+                             vmax=threshold, shading="nearest")
+        if stable.any() and not stable.all():
+            ax.contour(b, k, stable.T.astype(float), levels=[0.5], colors="white", linewidths=1.0)
+        bi, ki = np.nonzero(stable & gone)
+        ax.plot(b[bi], k[ki], "x", color="C3", ms=3, label="linearly stable, departed")
+        bi, ki = np.nonzero(~stable & ~gone)
+        ax.plot(b[bi], k[ki], "o", mfc="none", color="C1", ms=3, label="linearly unstable, kept course")
+        ax.set_title(f"eps = theta1(0) = {eps[i]:g} rad: {int(gone.sum())} of {gone.size} departed\n"
+                     f"{int((stable & gone).sum())} of {int(stable.sum())} linearly stable departed", fontsize="small")
+        ax.set_xlabel(r"$b$ (aspect ratio $b/a$)")
+    axes[0].set_ylabel(r"$k$ (stiffness, $\rho\pi a^2U^2$/rad)")
+    fig.colorbar(mesh, ax=list(axes), label=r"max $|\beta - \beta_0|$ (rad; the run stops at the threshold)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize="small")
+    fig.suptitle(f"Two links, l = {ds.attrs['l']:g}, T = {ds.attrs['t_end']:g}: finite perturbations against the "
+                 f"linear verdict (stable set outlined white; departure: turn > {threshold:.3g} rad)",
+                 fontsize="small")
+    fig.savefig(path, dpi=120)
+    fig.clear()
+    return Path(path)
