@@ -197,7 +197,8 @@ def test_the_fmu_through_fmpy_gives_the_core_s_numbers(fmus, tmp_path):
     core, fmu = load(tmp_path / "core.zarr"), load(tmp_path / "fmu.zarr")
     assert_same_results(core, fmu, METRICS)
     np.testing.assert_allclose(core["energy_drift"].values, fmu["energy_drift"].values, rtol=0, atol=1e-15)
-    assert set(np.unique(core["status"].values)) == {0, 1}  # both verdicts occur on this grid
+    status = core["status"].values
+    assert (status == 0).any() and finite.departed(status).any()  # both verdicts occur on this grid
     assert "FMU through fmpy" in fmu.attrs["engine"] and "core" in core.attrs["engine"]
 
 

@@ -64,7 +64,7 @@ def add_sweep(subparsers, units: str) -> None:
         "nonlinear", help="finite perturbations: does the body keep its course from theta1(0) = eps?",
         description="From theta1(0) = eps (u = 1, otherwise straight) run the nonlinear model to --t-end at "
                     "every (eps, b, k) and record max |beta - beta0|, max |theta|, the heading change, the "
-                    "energy drift and how the run ended (status: stayed, departed, contact, failed). A run "
+                    "energy drift and how the run ended (status: stayed, departed, contact, failed, bent). A run "
                     "departs, and stops, once link 0 has turned by more than --departure (swimmer/finite.py).",
         epilog=units)
     _grid_options(n)

@@ -16,11 +16,16 @@ and of DOP853's error control, so the steps, and every bit, are the FMU's (``Fmu
 
 **Departure.** The run *departs* when ``max_beta`` exceeds ``departure`` (default ``DEPARTURE``,
 pi/2: link 0 has turned broadside to its course) and stops there, since nothing after it changes
-the verdict; contact between links counts as departing too. The threshold sits in the gap between
-the two behaviours measured (docs/findings.md): a body that keeps its course turns by about ten
-times ``eps`` at most (0.10 rad from ``eps = 0.01`` at ``b = 0.2, k = 0.35``), one that leaves it
-tumbles, its turn growing past 2 rad within ``t = 80``. With ``eps <= 0.1`` the first stays below
-1 rad, so pi/2 separates them with room on both sides.
+the verdict. The threshold sits in the gap between the two behaviours measured
+(docs/findings.md): a body that keeps its course turns by about ten times ``eps`` at most (0.10
+rad from ``eps = 0.01`` at ``b = 0.2, k = 0.35``), one that leaves it tumbles, its turn growing
+past 2 rad within ``t = 80``. With ``eps <= 0.1`` the first stays below 1 rad, so pi/2 separates
+them with room on both sides. Two more ways to leave the coast end a run: contact between links
+(``contact``), and a hinge bent beyond ``BEND_FRACTION`` (0.7) of the contact-free bend
+(``inertia_model.contact_free_half_width``; ``bent``): a body bent that far is far from the
+straight coast whatever its heading (a run that keeps its course bends by about 13 ``eps``), and
+near it every right-hand side would need direct fluid solves (the surrogate's box ends at 0.8),
+which made such runs 100 times slower and ended some at the watchdog.
 """
 
 from __future__ import annotations
@@ -31,12 +36,16 @@ import numpy as np
 
 from .defaults import RTOL, L
 from .dynamics import Swimmer
+from .inertia_model import CONTACT_MARGIN, contact_free_half_width
 from .simulate import SimulationError, Stepper, Watchdog, output_times
 
 DEPARTURE = math.pi / 2  #: the turn of link 0 (rad) beyond which a run has departed from its course
 SAMPLE_DT = 0.05  #: sampling interval of the maxima (units a/U)
 MAX_SECONDS = 300.0  #: wall-clock limit of one run (a run that would take longer is "failed")
-STATUS = ("stayed", "departed", "contact", "failed")  #: the ``status`` codes 0..3
+#: a hinge bent beyond this fraction of the contact-free bend has left the coast: inside the surrogate's box
+#: (``CONTACT_MARGIN``, 0.8) by the integrator's step past the last sample, which the run does not see
+BEND_FRACTION = CONTACT_MARGIN - 0.1
+STATUS = ("stayed", "departed", "contact", "failed", "bent")  #: the ``status`` codes 0..4
 METRICS = ("max_beta", "max_theta", "heading_change", "energy_drift", "t_reached", "status")
 
 
@@ -47,6 +56,7 @@ def finite_run(b: float, k, eps: float, l: float = L, t_end: float = 80.0, rtol:
     n, layout = swimmer.n, swimmer.layout
     y0 = swimmer.state(theta=[eps] + [0.0] * (n - 1))
     ibeta = layout.pose.start + 2
+    bend = BEND_FRACTION * contact_free_half_width(b, l, n)
     heading0 = y0[ibeta] + math.atan2(y0[1], y0[0])
     out = {"max_beta": 0.0, "max_theta": abs(eps), "status": 0, "t_reached": 0.0}
     y = y0
@@ -68,6 +78,9 @@ def finite_run(b: float, k, eps: float, l: float = L, t_end: float = 80.0, rtol:
             out["max_theta"] = max(out["max_theta"], float(np.abs(y[layout.theta]).max()))
             if out["max_beta"] > departure:
                 out["status"] = 1
+                break
+            if out["max_theta"] > bend:
+                out["status"] = 4
                 break
     first, last = (float(swimmer.conserved(state[None, :]).E[0]) for state in (y0, y))  # one at a time, as the FMU
     out["energy_drift"] = abs(last - first) / first
@@ -110,6 +123,7 @@ class FmuRun:
         except Exception as err:  # noqa: BLE001 -- fmpy raises a bare Exception; the FMU's log says why
             raise RuntimeError(f"{self.path}: the FMU could not be instantiated: {' '.join(said) or err}") from None
         out = {"max_beta": 0.0, "max_theta": abs(eps), "status": 0, "t_reached": 0.0}
+        bend = BEND_FRACTION * contact_free_half_width(b, l, len(k))
         try:
             fmu.setupExperiment(None, 0.0)
             fmu.enterInitializationMode()
@@ -134,6 +148,9 @@ class FmuRun:
                 if out["max_beta"] > departure:
                     out["status"] = 1
                     break
+                if out["max_theta"] > bend:
+                    out["status"] = 4
+                    break
         finally:
             fmu.freeInstance()
         out["energy_drift"] = float(abs(last["E"] - first["E"]) / first["E"])
@@ -153,6 +170,6 @@ def fmu_runner(path: str) -> FmuRun:
 
 
 def departed(status) -> np.ndarray:
-    """Whether runs with these ``status`` codes left their course (departed or contact)."""
+    """Whether runs with these ``status`` codes left the coast (departed, contact or bent)."""
     status = np.asarray(status)
-    return (status == 1) | (status == 2)
+    return (status == 1) | (status == 2) | (status == 4)

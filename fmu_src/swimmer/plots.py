@@ -235,8 +235,8 @@ def plot_volume(ds, path, slices: int = 4) -> None:
 def plot_finite_map(ds, linear, path) -> Path:
     """PNG of a two-link finite-perturbation store (``swimmer sweep nonlinear``) over the linear map.
 
-    One panel per ``eps``: the turn ``max |beta - beta0|`` as a colour field (capped at the
-    departure threshold, where the runs stop), the linear verdict's stable set outlined
+    One panel per ``eps``: the turn ``max |beta - beta0|`` as a colour field (the runs that left
+    the coast, ``finite.departed``, at the top colour), the linear verdict's stable set outlined
     (``linear``: ``maps.stability_map`` on the same grid), and the two disagreements marked:
     linearly stable but departed, linearly unstable but kept its course."""
     from .finite import departed
@@ -244,13 +244,13 @@ def plot_finite_map(ds, linear, path) -> Path:
     b, k, eps = ds["b"].values, ds["k"].values, ds["eps"].values
     stable = linear["stable"].values
     threshold = float(ds.attrs["departure_threshold"])
-    fig = Figure(figsize=(3.6 * len(eps) + 1.2, 3.8), layout="constrained")
+    fig = Figure(figsize=(max(7.0, 3.6 * len(eps) + 1.2), 4.0), layout="constrained")
     FigureCanvasAgg(fig)
     axes = np.atleast_1d(fig.subplots(1, len(eps), sharey=True))
     for ax, i in zip(axes, range(len(eps)), strict=True):
         gone = departed(ds["status"].values[i])
-        mesh = ax.pcolormesh(b, k, np.minimum(ds["max_beta"].values[i], threshold).T, cmap="viridis", vmin=0,
-                             vmax=threshold, shading="nearest")
+        turn = np.where(gone, threshold, np.minimum(ds["max_beta"].values[i], threshold))  # left: at the top
+        mesh = ax.pcolormesh(b, k, turn.T, cmap="viridis", vmin=0, vmax=threshold, shading="nearest")
         if stable.any() and not stable.all():
             ax.contour(b, k, stable.T.astype(float), levels=[0.5], colors="white", linewidths=1.0)
         bi, ki = np.nonzero(stable & gone)
@@ -261,12 +261,12 @@ def plot_finite_map(ds, linear, path) -> Path:
                      f"{int((stable & gone).sum())} of {int(stable.sum())} linearly stable departed", fontsize="small")
         ax.set_xlabel(r"$b$ (aspect ratio $b/a$)")
     axes[0].set_ylabel(r"$k$ (stiffness, $\rho\pi a^2U^2$/rad)")
-    fig.colorbar(mesh, ax=list(axes), label=r"max $|\beta - \beta_0|$ (rad; the run stops at the threshold)")
+    fig.colorbar(mesh, ax=list(axes), label=r"max $|\beta - \beta_0|$ (rad); left the coast: top colour")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize="small")
     fig.suptitle(f"Two links, l = {ds.attrs['l']:g}, T = {ds.attrs['t_end']:g}: finite perturbations against the "
-                 f"linear verdict (stable set outlined white; departure: turn > {threshold:.3g} rad)",
-                 fontsize="small")
+                 f"linear verdict\n(linearly stable set outlined white; left the coast: turned > {threshold:.3g} rad, "
+                 "bent or in contact)", fontsize="small")
     fig.savefig(path, dpi=120)
     fig.clear()
     return Path(path)

@@ -14,7 +14,8 @@ task; the client writes each result into the store as it arrives, then marks the
   written but not yet marked is computed again: the results are deterministic);
 - a worker lost mid-chunk is the scheduler's business: it gives the chunk to another worker;
 - the store is an ordinary zarr group (``xarray.open_zarr``), with the grid's coordinates and the
-  CF attributes of ``swimmer map`` (``map_file``); unfinished chunks read as the fill value.
+  CF attributes of ``swimmer map`` (``map_file``); unfinished chunks hold their initial values
+  (NaN, ``status`` -1 "pending", ``stable`` false): ``chunk_done`` says which are real.
 
 Only the client touches the store: workers need the ``swimmer`` package, not the file system.
 With no scheduler a ``LocalCluster`` of one-thread worker processes, one per core, runs the tasks.
@@ -134,7 +135,9 @@ class Store:
 
 
 def create_store(sweep: Sweep, path: Path, layout: Layout) -> Store:
-    """A new store: coordinates, empty variables chunked as ``layout``, metadata (consolidated)."""
+    """A new store: coordinates, the variables chunked as ``layout`` and filled with their pending
+    values (written, not left to zarr's fill value, whose default would read as a result), metadata
+    (consolidated)."""
     import dask.array as da
     import xarray as xr
 
@@ -154,7 +157,7 @@ def create_store(sweep: Sweep, path: Path, layout: Layout) -> Store:
     ds.attrs["chunk_shape"] = list(layout.chunks)
     encoding = {name: {"chunks": layout.chunks} for name in runner.variables(sweep)}
     encoding["chunk_done"] = {"chunks": (1,)}
-    ds.to_zarr(str(path), mode="w-", compute=False, consolidated=True, encoding=encoding, zarr_format=2)
+    ds.to_zarr(str(path), mode="w-", consolidated=True, encoding=encoding, zarr_format=2)  # (pending values written)
     return Store(path, layout, list(runner.variables(sweep)))
 
 
@@ -196,7 +199,7 @@ def connect(scheduler: str | None, workers: int | None):
                              f"{CONNECT_SECONDS:g} s ({type(err).__name__}: {err})") from None
     count = workers or len(os.sched_getaffinity(0))
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # the workers inherit it (see swimmer/__init__.py)
-    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     return Client(cluster)
 

@@ -100,7 +100,8 @@ class Nonlinear:
             "status": (np.int8, -1, {"long_name": "how the run ended", "units": "1",
                                      "flag_values": np.arange(-1, len(finite.STATUS), dtype=np.int8),
                                      "flag_meanings": "pending " + " ".join(finite.STATUS),
-                                     "comment": "departed and contact: the body left its course"}),
+                                     "comment": "departed (turned past the threshold), contact and bent (a hinge "
+                                                "beyond the bend limit): the body left the coast"}),
         }
 
     @staticmethod
@@ -108,6 +109,7 @@ class Nonlinear:
         p = sweep.params
         return {"links": p["links"], "l": p["l"], "t_end": p["t_end"], "rtol": p["rtol"],
                 "departure_threshold": p["departure"], "sample_dt": finite.SAMPLE_DT,
+                "bend_fraction": finite.BEND_FRACTION,
                 "engine": "FMU through fmpy: " + p["fmu"] if p.get("fmu") else "the core (swimmer.finite)"}
 
     @staticmethod
