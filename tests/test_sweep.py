@@ -211,6 +211,18 @@ def test_the_finite_perturbation_plot_is_drawn_over_the_linear_map(reference, tm
     assert out.read_bytes().startswith(b"\x89PNG") and out.stat().st_size > 20000
 
 
+def test_animate_runs_an_fmu_in_its_own_process(fmus, tmp_path):
+    """``--fmu``: fmpy simulate in a child process (any version of the FMU runs), then the frames."""
+    from PIL import Image
+
+    gif = tmp_path / "fmu.gif"
+    assert cli.main(["animate", "--fmu", str(fmus[2]), "--start-values", "b=0.2", "k1=0.35", "--out", str(gif),
+                     "--fps", "2", "--speed", "40"]) == 0
+    with Image.open(gif) as image:
+        assert image.n_frames == 5  # t = 0, 20, .., 80
+    assert cli.main(["animate", "--fmu", str(fmus[2]), "--start-values", "q=1", "--out", str(gif)]) == 2
+
+
 def test_animate_writes_a_gif_of_a_run_and_refuses_mp4_without_ffmpeg(tmp_path):
     from matplotlib import animation
     from PIL import Image

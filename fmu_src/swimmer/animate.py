@@ -81,15 +81,36 @@ def read_run(csv_path, b: float | None = None, l: float | None = None) -> Run:
 
 
 def run_fmu(fmu, start_values: dict) -> Run:
-    """Run ``fmu`` with fmpy (its default experiment, ``start_values``) and return the run."""
-    from fmpy import read_model_description, simulate_fmu
+    """Run ``fmu`` with ``fmpy simulate`` (its default experiment, ``start_values``) in a child
+    process, so that an FMU of any version runs (one process shares its packages with every FMU it
+    loads), and return the run. ``ValueError`` with fmpy's message if it fails."""
+    import subprocess
+    import sys
+    import tempfile
 
-    md = read_model_description(str(fmu))
-    starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter" and v.start}
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as err:  # noqa: BLE001 -- fmpy raises many kinds; the message names the file
+        raise ValueError(f"--fmu {fmu}: not an FMU fmpy can read ({type(err).__name__}: {err})") from None
+    starts = {v.name: float(v.start) for v in md.modelVariables
+              if v.causality == "parameter" and v.type == "Real" and v.start is not None}
+    unknown = sorted(set(start_values) - set(starts))
+    if unknown:
+        raise ValueError(f"--start-values: the FMU has no real parameter {', '.join(unknown)}")
     starts.update(start_values)
-    links = [v.name for v in md.modelVariables if v.name.startswith("link") and v.causality == "output"]
-    result = simulate_fmu(str(fmu), start_values=start_values, output=links)
-    cols = {name: result[name] for name in result.dtype.names}
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "run.csv"
+        pairs = [str(v) for item in start_values.items() for v in item]
+        run = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmu), "--output-file",
+                              str(out), *(["--start-values", *pairs] if pairs else [])],
+                             capture_output=True, text=True)
+        if run.returncode != 0 or not out.is_file():
+            said = (run.stderr.strip().splitlines() or ["no message"])[-1]
+            raise ValueError(f"--fmu {fmu}: fmpy simulate failed: {said}")
+        data = np.genfromtxt(out, delimiter=",", names=True)
+    cols = {name: data[name] for name in data.dtype.names}
     return _from_columns(cols, starts["b"], starts.get("l", 1.1),
                          f"{Path(fmu).name}: " + ", ".join(f"{k} = {v:g}" for k, v in start_values.items()))
 

@@ -16,14 +16,15 @@ and of DOP853's error control, so the steps, and every bit, are the FMU's (``Fmu
 
 **Departure.** The run *departs* when ``max_beta`` exceeds ``departure`` (default ``DEPARTURE``,
 pi/2: link 0 has turned broadside to its course) and stops there, since nothing after it changes
-the verdict. The threshold sits in the gap between the two behaviours measured
-(docs/findings.md): a body that keeps its course turns by about ten times ``eps`` at most (0.10
-rad from ``eps = 0.01`` at ``b = 0.2, k = 0.35``), one that leaves it tumbles, its turn growing
-past 2 rad within ``t = 80``. With ``eps <= 0.1`` the first stays below 1 rad, so pi/2 separates
-them with room on both sides. Two more ways to leave the coast end a run: contact between links
+the verdict. A body that leaves its course tumbles, its turn growing past 2 rad within ``t = 80``;
+one that keeps it turns much less: on the 64 x 64 two-link map at ``eps = 0.01``
+(docs/findings.md#finite-perturbations) the runs that kept their course turned by 0.13 rad in
+the median (at most 0.90 rad where the coast is linearly stable, 1.55 on the soft-spring side,
+where the instability saturates), and moving the threshold anywhere from pi/4 to pi/2 changes 9
+verdicts of 4096. Two more ways to leave the coast end a run: contact between links
 (``contact``), and a hinge bent beyond ``BEND_FRACTION`` (0.7) of the contact-free bend
 (``inertia_model.contact_free_half_width``; ``bent``): a body bent that far is far from the
-straight coast whatever its heading (a run that keeps its course bends by about 13 ``eps``), and
+straight coast whatever its heading (on that map a linearly stable run bent by 0.5 rad at most), and
 near it every right-hand side would need direct fluid solves (the surrogate's box ends at 0.8),
 which made such runs 100 times slower and ended some at the watchdog.
 """
