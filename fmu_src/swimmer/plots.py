@@ -254,11 +254,11 @@ def plot_finite_map(ds, linear, path) -> Path:
         if stable.any() and not stable.all():
             ax.contour(b, k, stable.T.astype(float), levels=[0.5], colors="white", linewidths=1.0)
         bi, ki = np.nonzero(stable & gone)
-        ax.plot(b[bi], k[ki], "x", color="C3", ms=3, label="linearly stable, departed")
+        ax.plot(b[bi], k[ki], "x", color="C3", ms=3, label="linearly stable, left the coast")
         bi, ki = np.nonzero(~stable & ~gone)
         ax.plot(b[bi], k[ki], "o", mfc="none", color="C1", ms=3, label="linearly unstable, kept course")
-        ax.set_title(f"eps = theta1(0) = {eps[i]:g} rad: {int(gone.sum())} of {gone.size} departed\n"
-                     f"{int((stable & gone).sum())} of {int(stable.sum())} linearly stable departed", fontsize="small")
+        ax.set_title(f"eps = theta1(0) = {eps[i]:g} rad: {int(gone.sum())} of {gone.size} left the coast\n"
+                     f"{int((stable & gone).sum())} of {int(stable.sum())} linearly stable left it", fontsize="small")
         ax.set_xlabel(r"$b$ (aspect ratio $b/a$)")
     axes[0].set_ylabel(r"$k$ (stiffness, $\rho\pi a^2U^2$/rad)")
     fig.colorbar(mesh, ax=list(axes), label=r"max $|\beta - \beta_0|$ (rad); left the coast: top colour")
