@@ -82,3 +82,12 @@ def test_a_stepper_refuses_a_snapshot_of_another_tolerance():
     second = Stepper(swimmer, y0, rtol=1e-9)
     with pytest.raises(ValueError, match="rtol=1e-10, and this solver has rtol=1e-09"):
         second.restore(first.snapshot())
+
+
+def test_a_fresh_stepper_s_snapshot_is_finite_and_serialises():
+    """Before its first step DOP853's stage array is uninitialised memory (``np.empty``): NaN or inf
+    at times, which made the FMU's state fail to serialise now and then. The stepper zeroes it."""
+    swimmer = Swimmer(0.2, [0.35, 0.35])
+    stepper = Stepper(swimmer, swimmer.state())
+    assert np.all(stepper._solver.K_extended == 0.0)
+    json.dumps(stepper.snapshot(), allow_nan=False)

@@ -19,7 +19,14 @@ import zarr
 from swimmer import cli, finite
 
 SWIMMER = [sys.executable, "-m", "swimmer.cli"]
-ENV = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+
+
+def environment() -> dict:
+    """The child processes' environment: this one's at the time of the call (with the session's
+    ``SWIMMER_CACHE``, which conftest sets after collection: the same surrogates, the same bits)."""
+    return dict(os.environ, OPENBLAS_NUM_THREADS="1")
+
+
 #: linearly stable points near the paper's, run in full (none departs early): chunks that take a while
 SLOW = ["--links", "2", "--b", "0.1:0.2:0.05", "--k", "0.25:0.34:0.03", "--eps", "0.01", "--t-end", "40",
         "--chunk-points", "1", "--no-progress"]
@@ -71,13 +78,13 @@ def scheduler(tmp_path):
     logs = [open(tmp_path / name, "w") for name in ("scheduler.log", "worker1.log", "worker2.log")]
     procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
                                "--port", "0", "--scheduler-file", str(info), "--no-dashboard"],
-                              stdout=logs[0], stderr=subprocess.STDOUT, env=ENV, start_new_session=True)]
+                              stdout=logs[0], stderr=subprocess.STDOUT, env=environment(), start_new_session=True)]
     wait_for(info.exists, 60, "the scheduler file")
     address = json.loads(wait_for(lambda: info.read_text() if info.read_text().strip() else None, 10, "its address"))
     for log in logs[1:]:
         procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address["address"],
                                        "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"],
-                                      stdout=log, stderr=subprocess.STDOUT, env=ENV, start_new_session=True))
+                                      stdout=log, stderr=subprocess.STDOUT, env=environment(), start_new_session=True))
     from distributed import Client
     with Client(address["address"], timeout="30s") as client:
         client.wait_for_workers(2, timeout=60)
@@ -120,14 +127,14 @@ def test_a_sweep_killed_halfway_resumes_to_the_store_of_an_uninterrupted_one(ref
     store = tmp_path / "killed.zarr"
     command = [*SWIMMER, "sweep", "nonlinear", *SLOW, "--store", str(store), "--workers", "2"]
     total = reference["chunk_done"].size
-    first = subprocess.Popen(command, env=ENV, start_new_session=True, stdout=subprocess.DEVNULL,
+    first = subprocess.Popen(command, env=environment(), start_new_session=True, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
     done = wait_for(lambda: chunks_done(store) >= 2 and chunks_done(store), 240, "two chunks")
     os.killpg(first.pid, signal.SIGKILL)  # the client and its local cluster, mid-sweep
     first.wait(timeout=30)
     assert done < total, "the sweep finished before it could be killed"
     partial = chunks_done(store)
-    second = subprocess.run(command, env=ENV, capture_output=True, text=True, timeout=600)
+    second = subprocess.run(command, env=environment(), capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stderr
     assert f"{total} chunks, {total - partial} computed now" in second.stdout
     assert_same_results(load(store), reference, [*METRICS, "energy_drift", "chunk_done"])
@@ -139,7 +146,7 @@ def test_a_worker_killed_mid_chunk_has_its_chunk_retried(scheduler, reference, t
     address, logs = scheduler
     store = tmp_path / "lost.zarr"
     run = subprocess.Popen([*SWIMMER, "sweep", "nonlinear", *SLOW, "--store", str(store), "--scheduler", address],
-                           env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           env=environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     with Client(address, timeout="30s") as client:
         busy = wait_for(lambda: [w for w, tasks in client.processing().items() if tasks], 120, "a busy worker")[0]
         pid = client.run(os.getpid, workers=[busy])[busy]
@@ -167,7 +174,7 @@ def test_a_worker_killed_mid_chunk_has_its_chunk_retried(scheduler, reference, t
 def test_bad_input_is_refused_before_any_work(tmp_path, args, message):
     store = tmp_path / "never.zarr"
     started = time.perf_counter()
-    run = subprocess.run([*SWIMMER, "sweep", *args, "--store", str(store)], env=ENV, capture_output=True,
+    run = subprocess.run([*SWIMMER, "sweep", *args, "--store", str(store)], env=environment(), capture_output=True,
                          text=True, timeout=120)
     assert run.returncode == 2, run.stdout + run.stderr
     assert message in run.stderr and "Traceback" not in run.stderr, run.stderr
@@ -181,7 +188,7 @@ def test_a_store_of_another_sweep_is_refused_and_left_alone(tmp_path):
                  "--workers", 1, "--no-progress") == 0
     before = load(store)
     run = subprocess.run([*SWIMMER, "sweep", "stability", "--links", "2", "--b", "0.1:0.3:0.1", "--k", "0.2:0.4:0.1",
-                          "--store", str(store), "--workers", "1"], env=ENV, capture_output=True, text=True,
+                          "--store", str(store), "--workers", "1"], env=environment(), capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 2 and "holds another sweep (its coords differ)" in run.stderr, run.stderr
     assert_same_results(load(store), before, ["stable", "max_real", "chunk_done"])
@@ -234,6 +241,6 @@ def test_animate_writes_a_gif_of_a_run_and_refuses_mp4_without_ffmpeg(tmp_path):
     with Image.open(gif) as image:
         assert image.format == "GIF" and image.n_frames == 11  # t = 0, 0.2, .., 2
     if not animation.writers.is_available("ffmpeg"):
-        run = subprocess.run([*SWIMMER, "animate", str(csv), "--out", str(tmp_path / "run.mp4")], env=ENV,
+        run = subprocess.run([*SWIMMER, "animate", str(csv), "--out", str(tmp_path / "run.mp4")], env=environment(),
                              capture_output=True, text=True, timeout=60)
         assert run.returncode == 2 and "MP4 needs ffmpeg" in run.stderr, run.stderr

@@ -246,6 +246,10 @@ class Stepper:
                                   first_step=first_step)
         except (ValueError, np.linalg.LinAlgError) as err:  # its first evaluations failed
             raise SimulationError(f"the integrator could not start at t={self.t:.10g}: {err}", self.t) from err
+        # DOP853 allocates its stage array with np.empty: until the first step it holds whatever was in
+        # memory (NaN or inf at times), which a snapshot then carries (the FMU's state failed to
+        # serialise, now and then). The steps overwrite it before use: zeros change no result.
+        self._solver.K_extended.fill(0.0)
         self._dense = None  # interpolant of the last accepted step
         self._interpolated: tuple = (None, {})  # (interpolant, {time: state}) of the last interpolate
 
