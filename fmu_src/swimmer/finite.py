@@ -74,19 +74,26 @@ def finite_run(b: float, k, eps: float, l: float = L, t_end: float = 80.0, rtol:
                 y, out["t_reached"] = stepper.y, float(err.time)
                 out["status"] = 2 if err.kind == "contact" else 3
                 break
-            out["t_reached"] = float(t)
-            out["max_beta"] = max(out["max_beta"], abs(y[ibeta] - y0[ibeta]))
-            out["max_theta"] = max(out["max_theta"], float(np.abs(y[layout.theta]).max()))
-            if out["max_beta"] > departure:
-                out["status"] = 1
-                break
-            if out["max_theta"] > bend:
-                out["status"] = 4
+            if _sample(out, float(t), abs(y[ibeta] - y0[ibeta]), float(np.abs(y[layout.theta]).max()), departure,
+                       bend):
                 break
     first, last = (float(swimmer.conserved(state[None, :]).E[0]) for state in (y0, y))  # one at a time, as the FMU
     out["energy_drift"] = abs(last - first) / first
     out["heading_change"] = float(y[ibeta] + math.atan2(y[1], y[0]) - heading0)
     return out
+
+
+def _sample(out: dict, t: float, turn: float, bent: float, departure: float, bend: float) -> bool:
+    """Record one sample at ``t`` (link 0's turn and the largest hinge angle, rad) in ``out``; true
+    when the run has left the coast there (``status`` set: 1 departed, 4 bent) and stops."""
+    out["t_reached"] = t
+    out["max_beta"] = max(out["max_beta"], turn)
+    out["max_theta"] = max(out["max_theta"], bent)
+    if out["max_beta"] > departure:
+        out["status"] = 1
+    elif out["max_theta"] > bend:
+        out["status"] = 4
+    return out["status"] != 0
 
 
 class FmuRun:
@@ -143,14 +150,8 @@ class FmuRun:
                     last = dict(zip(names, fmu.getReal(outputs), strict=True))
                     break
                 last = dict(zip(names, fmu.getReal(outputs), strict=True))
-                out["t_reached"] = float(t_next)
-                out["max_beta"] = max(out["max_beta"], abs(last["beta"] - first["beta"]))
-                out["max_theta"] = max(out["max_theta"], *(abs(last[f"theta{i + 1}"]) for i in range(len(k))))
-                if out["max_beta"] > departure:
-                    out["status"] = 1
-                    break
-                if out["max_theta"] > bend:
-                    out["status"] = 4
+                bent = max(abs(last[f"theta{i + 1}"]) for i in range(len(k)))
+                if _sample(out, float(t_next), abs(last["beta"] - first["beta"]), bent, departure, bend):
                     break
         finally:
             fmu.freeInstance()
