@@ -7,8 +7,9 @@
 # Needs:
 # - python3 >= 3.11 on PATH (or PYTHON=/path/to/python), with its C headers (Python.h; the package
 #   python3-dev or python3.11-dev where the distribution splits them off);
-# - a C compiler that takes gcc's options: $CC, default cc (gcc or clang). swimmer_fmu/build.py
-#   compiles each FMU's binaries with it, native/loader.c and native/bridge.c (against Python.h),
+# - a C compiler that takes gcc's options: $CC, default cc (gcc or clang). It compiles the motion
+#   kernel (swimmer/motion/kernel.c, with its DOP853 tables written from scipy's by
+#   swimmer/motion/kernel_build.py), and swimmer_fmu/build.py compiles each FMU's binaries with it, native/loader.c and native/bridge.c (against Python.h),
 #   as shared libraries (-shared -fPIC -O2 -Wall -Wextra; on glibc, native/glibc_compat.h
 #   force-included so that they load on glibc 2.17 and newer);
 # - pip's access to the packages of pyproject.toml (an index, or PIP_FIND_LINKS / PIP_INDEX_URL).
@@ -33,4 +34,5 @@ sys.exit(0 if os.path.isfile(header) else "build.sh: " + header + " not found: t
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install --quiet -e ".[test]"
 echo "build.sh: environment ready in .venv ($(.venv/bin/python --version))"
+.venv/bin/python -m swimmer.motion.kernel_build
 .venv/bin/python -m swimmer_fmu.build --links 1 2 3 --systems 2 --dest dist

@@ -15,18 +15,19 @@ import swimmer
 
 FAULTS = {
     "flipped Kirchhoff moment": (
-        "motion/equations.py", "force[2] += v * g[0] - u * g[1]", "force[2] -= v * g[0] - u * g[1]"),
+        "motion/kernel.c", "force[2] += v * g[0] - u * g[1];", "force[2] -= v * g[0] - u * g[1];"),
     "missing dM/dTheta term": (
-        "motion/equations.py", "force[3:] += 0.5 * (dM_zeta @ zeta) - self.k * theta", "force[3:] += -self.k * theta"),
+        "motion/kernel.c", "force[3 + m] += 0.5 * s - mo->k[m] * theta[m];", "force[3 + m] += -mo->k[m] * theta[m];"),
     "isolated-ellipse added mass": (
         "fluid/bie.py",
         "            dx = points_f[j, None, :, 0] - x[:, None, 0]  # y - x, shape (nodes, fine)\n",
         "            D[rows, cols], rhs[rows, modes] = 0.0, 0.0  # planted fault: links do not see each other\n"
         "            continue\n"),
     "too-loose integrator": (
-        "motion/integrator.py", "rtol=self.rtol, atol=ATOL_RATIO * self.rtol,", "rtol=1e-6, atol=1e-8,"),
-    "flipped hinge torque": ("motion/equations.py", "force[3:] += tau", "force[3:] -= tau"),
-    "torque work not integrated": ("motion/equations.py", "tau @ zeta[3:]  #", "0.0 * tau @ zeta[3:]  #"),
+        "motion/integrator.py", "self.rtol, ATOL_RATIO * self.rtol,", "1e-6, 1e-8,"),
+    "flipped hinge torque": ("motion/kernel.c", "force[3 + m] += tau[m];", "force[3 + m] -= tau[m];"),
+    "torque work not integrated": (
+        "motion/kernel.c", "w += (driven ? tau[m] : 0.0)", "w += 0.0 * (driven ? tau[m] : 0.0)"),
     "crash at exit": (  # right physics, but the host process dies after its work (as pythonfmu's binary did);
         # armed by ARM_CRASH in the environment, so that the build's own reference run of the FMU passes
         "__init__.py", "import os\n",
@@ -71,12 +72,11 @@ SCENARIOS = {
 #: scenario of the harness: the control passes every check with this planted too. It is planted in
 #: the motion layer, which no cache key names, so that the copies share the build's cached surrogates.
 LEAVE_THE_BOX_AND_STOP = (
-    "motion/integrator.py", "        return self.swimmer.rhs(t, y)\n",
-    "        out = self.swimmer.rhs(t, y)\n"
-    "        if isinstance(self.swimmer.model, HybridInertia) and self.swimmer.model.direct_calls:\n"
-    "            raise ValueError(\"planted stop: the shape left the added-mass surrogate's box (no direct \"\n"
-    "                             \"solves in this copy)\")\n"
-    "        return out\n")
+    "motion/kernel.py", "            value = self.model.evaluate(theta)\n",
+    "            if isinstance(self.model, HybridInertia):\n"
+    "                raise ValueError(\"planted stop: the shape left the added-mass surrogate's box (no direct \"\n"
+    "                                 \"solves in this copy)\")\n"
+    "            value = self.model.evaluate(theta)\n")
 
 
 def core_copy(folder: Path) -> Path:

@@ -311,11 +311,12 @@ def test_the_fmu_rebuilds_a_damaged_cache_with_one_warning(fault, fmus, tmp_path
              r"got 'soon'"),
 ])
 def test_an_fmu_step_that_stalls_ends_with_an_error_that_says_why(setting, says, fmus, tmp_path, monkeypatch):
-    """Very stiff springs (k = 1e12) need steps of 1e-7: one communication step would take an hour."""
+    """Very stiff springs (k = 1e16) need steps of 1e-9: one communication step of 0.01 takes 1e7 steps,
+    minutes even in the compiled kernel."""
     from conftest import run_scenario
 
     monkeypatch.setenv("SWIMMER_FMU_STEP_SECONDS", setting)
-    spec = {"fmu": fmus[2], "stop_time": 1, "start_values": {"k1": 1e12, "theta1_start": 0.1}}
+    spec = {"fmu": fmus[2], "stop_time": 1, "start_values": {"k1": 1e16, "theta1_start": 0.1}}
     result, stderr = run_scenario(spec, tmp_path)
     errors = [m for status, _, m in result["log"] if status == "error"]
     assert result["error"] is not None and len(errors) == 1 and re.search(says, errors[0]), result["log"]

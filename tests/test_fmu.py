@@ -126,7 +126,9 @@ def test_fmu_bundles_its_code_and_documentation(fmus, n_links):
             "resources/swimmer/fluid/bie.py", f"binaries/linux64/{name}.so",
             "binaries/linux64/swimmer_fmu_bridge.so", "documentation/reference_result.csv",
             "documentation/reference_energy.png", "documentation/LICENSE.txt"} <= files
-    assert not any("__pycache__" in f or f.endswith(".c") for f in files)
+    assert not any("__pycache__" in f or f.endswith(".c") for f in files - {"resources/swimmer/motion/kernel.c"})
+    kernel = [f for f in files if f.startswith("resources/swimmer/motion/_kernel_")]
+    assert len(kernel) == 1 and "resources/swimmer/motion/kernel_tables.h" in files  # (its sources name it)
     assert f"model={name}\n" in config and f"python={sys.executable}\n" in config
     for needed in ("numpy", "scipy", "SWIMMER_FMU_PYTHON", sys.executable, "fmi2Error", "swimmer.contact",
                    "dPx/dt = Omega Py", "counter-clockwise", f"fmpy simulate {name}.fmu --output-interval 0.1"):

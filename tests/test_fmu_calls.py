@@ -79,7 +79,7 @@ def test_restored_state_repeats_every_output_at_random_save_points(fmus, tmp_pat
 
 
 REFUSALS = r"""
-import sys, json, ctypes
+import sys, json, ctypes, base64
 from fmpy import read_model_description, extract
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
@@ -96,8 +96,10 @@ s3 = other.getFMUstate(); foreign = other.serializeFMUstate(s3)
 state = fmu.getFMUstate(); good = fmu.serializeFMUstate(state)
 header, _, body = bytes(good).partition(b"\n")
 saved = json.loads(body)
-saved["stepper"]["solver"]["scipy"] = "0.1.0"  # as if saved where another scipy is installed
-other_scipy = header + b"\n" + json.dumps(saved).encode()
+solver = bytearray(base64.b64decode(saved["stepper"]["kernel"]))
+solver[60] ^= 4  # one bit of the integrator's state changed: as if damaged in transit
+saved["stepper"]["kernel"] = base64.b64encode(bytes(solver)).decode()
+damaged = header + b"\n" + json.dumps(saved).encode()
 done, _ = open_fmu(two, "done")
 done.doStep(0.0, 0.01); done.terminate()
 refusals = {
@@ -109,7 +111,7 @@ refusals = {
     "truncated state": lambda: fmu.deSerializeFMUstate(good[: len(good) // 2]),
     "bytes that are no state": lambda: fmu.deSerializeFMUstate(b"not a state at all"),
     "a Swimmer3 state": lambda: fmu.setFMUstate(fmu.deSerializeFMUstate(foreign)),
-    "a state saved with another scipy": lambda: fmu.setFMUstate(fmu.deSerializeFMUstate(other_scipy)),
+    "a damaged integrator state": lambda: fmu.setFMUstate(fmu.deSerializeFMUstate(damaged)),
     "a pointer that is no state": lambda: fmu.setFMUstate(fmi2FMUstate(12345)),
     "step from the wrong time": lambda: fmu.doStep(7.0, 0.01),
     "unknown log category": lambda: fmu.setDebugLogging(True, ["no.such.category"]),
@@ -143,7 +145,7 @@ SAYS = {
     "truncated state": "the serialized FMU state is corrupt or truncated",
     "bytes that are no state": "these bytes are not a serialized state of a swimmer FMU",
     "a Swimmer3 state": "this FMU state is of Swimmer3, not of Swimmer2",
-    "a state saved with another scipy": "it was saved with scipy 0.1.0, and this is scipy",
+    "a damaged integrator state": "it is damaged: its checksum does not match its contents",
     "a pointer that is no state": "FMUstate is not a state of this FMU",
     "step from the wrong time": "fmi2DoStep from t=7.0, but the FMU is at t=",
     "unknown log category": "unknown log category 'no.such.category'",

@@ -126,17 +126,19 @@ def assert_hinge_by_hinge(fmu: dict, core: dict) -> None:
 def test_piecewise_torques_on_each_hinge_equal_the_core_hinge_by_hinge(driven):
     """Torques that differ from hinge to hinge, changed every 10 to 60 steps from the first on: the
     core run by the FMU's rule (a new torque restarts the integrator where it is, its first step the
-    one it would have taken next) gives every output of the FMU. Torques sent to the wrong hinges, or
-    one step late, leave ``E - W`` conserved but not this."""
+    one it would have taken next, and the communication step's last step lands on its end) gives
+    every output of the FMU. Torques sent to the wrong hinges, or one step late, leave ``E - W``
+    conserved but not this."""
     schedule = np.array(driven["schedule"])
     assert np.all(np.abs(schedule[:, 0]) != np.abs(schedule[:, 1])) and len(np.unique(schedule, axis=0)) >= 5
     model, y0, rtol = swimmer3()
     stepper, held, states = Stepper(model, y0, rtol), [0.0, 0.0], [y0]
     for k, tau in enumerate(schedule.tolist()):
-        if tau != held:
-            model.torque, held = np.array(tau), tau
-            stepper = Stepper(model, stepper.y, stepper.rtol, stepper.t, stepper.next_step)
-        states.append(stepper.advance((k + 1) * DT).copy())
+        changed = tau != held
+        if changed:
+            stepper.restart(tau)
+            held = tau
+        states.append(stepper.advance((k + 1) * DT, land=changed).copy())
     states = np.array(states)
     core = {**model.layout.columns(states), "E": model.conserved(states).E}
     fmu = columns(driven, driven["rows"])

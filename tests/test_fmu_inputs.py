@@ -110,11 +110,12 @@ def test_constant_torques_equal_the_core_bit_for_bit(fmus, tmp_path):
     states = [stepper.y]
     held = [0.0]
     for k, tau in enumerate(schedule):  # the FMU's rule: a new torque restarts the integrator there, its first
-        # step the one the integrator would have taken next
-        if list(tau) != held:
-            swimmer.torque, held = np.array(tau), list(tau)
-            stepper = Stepper(swimmer, stepper.y, stepper.rtol, stepper.t, stepper.next_step)
-        states.append(stepper.advance(k * 0.01 + 0.01).copy())  # (the FMU's target: its time plus the step)
+        # step the one the integrator would have taken next, and the communication step lands on its end
+        changed = list(tau) != held
+        if changed:
+            stepper.restart(tau)
+            held = list(tau)
+        states.append(stepper.advance(k * 0.01 + 0.01, land=changed).copy())  # (the FMU's target: time + step)
     core = swimmer.layout.columns(np.array(states))
     for name in ("x", "y", "beta", "theta1", "dtheta1", "W"):
         assert np.array_equal(core[name], driven[name]), name

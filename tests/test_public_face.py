@@ -135,24 +135,26 @@ def default():
     return swimmer.Swimmer(b=0.1, k=[0.35])
 
 
-def test_an_injected_model_is_used_and_changes_no_bit(default):
-    """``Swimmer(model=double)`` keeps the double and calls it, for the right-hand side and the conserved
-    quantities; with a double that wraps the default model, the right-hand side at several states, the
-    energy and momenta, and a whole run to ``t = 1`` are bit for bit the default's."""
+def test_an_injected_model_is_used_and_agrees_to_round_off(default):
+    """``Swimmer(model=double)`` keeps the double and calls it (the kernel calls back), for the right-hand
+    side and the conserved quantities; with a double that wraps the default model, the right-hand side at
+    several states, the energy and momenta, and a whole run to ``t = 1`` are the default's to round-off
+    (the default's surrogate is evaluated in C, the double's in numpy)."""
     double = CountingModel(default.model)
     custom = swimmer.Swimmer(b=0.1, k=[0.35], model=double)
     assert custom.model is double
     states = [default.state(theta=[0.1]), default.state(theta=[-0.3], dtheta=[0.2], u=0.8, v=0.1, omega=-0.05,
                                                          pose=(1.0, -2.0, 0.7))]
     for y in states:
-        np.testing.assert_array_equal(custom.rhs(0.0, y), default.rhs(0.0, y))
+        np.testing.assert_allclose(custom.rhs(0.0, y), default.rhs(0.0, y), rtol=1e-13, atol=1e-16)
     assert double.calls["evaluate"] == len(states)
-    np.testing.assert_array_equal(custom.conserved(np.array(states)).E, default.conserved(np.array(states)).E)
-    assert double.calls["evaluate_many"] == 1
+    np.testing.assert_allclose(custom.conserved(np.array(states)).E, default.conserved(np.array(states)).E,
+                               rtol=1e-14)
+    assert double.calls["evaluate"] == 2 * len(states)
     run, reference = (swimmer.simulate(s, states[0], t_end=1.0) for s in (custom, default))
-    np.testing.assert_array_equal(run.y, reference.y)
-    np.testing.assert_array_equal(run.conserved.h, reference.conserved.h)
-    assert run.nfev == reference.nfev and double.calls["evaluate"] >= run.nfev
+    np.testing.assert_allclose(run.y, reference.y, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(run.conserved.h, reference.conserved.h, rtol=1e-12, atol=1e-16)
+    assert double.calls["evaluate"] >= run.nfev
 
 
 def test_the_model_is_really_the_one_integrated(default):

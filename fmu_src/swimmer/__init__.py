@@ -12,8 +12,8 @@ The public face, imported from ``swimmer`` alone::
 The layers, each importing only those below it: ``tools`` (cache, Chebyshev series, signals,
 output paths) -> ``model`` (defaults, checks, the chain, the state, geometry, the hinge control
 law) -> ``fluid`` (added mass by boundary integrals or panels, the mass matrix, its surrogate) ->
-``motion`` (the equations, the integrator, trajectories) -> ``stability`` (linearisation, maps,
-finite perturbations) -> ``io`` (run and map files) -> ``plots`` -> ``studies`` (sweeps, the
+``motion`` (the equations, the compiled kernel that integrates them, trajectories) -> ``stability``
+(linearisation, maps, finite perturbations) -> ``io`` (run and map files) -> ``plots`` -> ``studies`` (sweeps, the
 paper's figures, the generated pages) -> ``cli``. Nothing here knows about FMI.
 
 Everything is nondimensional: lengths in the link semi-axis ``a``, masses in ``rho pi a^2``, times

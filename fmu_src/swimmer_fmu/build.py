@@ -45,6 +45,7 @@ from pathlib import Path
 
 from swimmer.model.checks import check_n_links
 from swimmer.model.defaults import MAX_LINKS
+from swimmer.motion import kernel_build
 
 from . import bundle, interface, runtime, ssp
 
@@ -200,9 +201,14 @@ def sources_digest(core: Path = CORE) -> str:
     digest = hashlib.sha256()
     for label, folder in (("swimmer", Path(core)), ("swimmer_fmu", ADAPTER)):
         for path in sorted(folder.rglob("*")):
-            if path.is_file() and "__pycache__" not in path.parts and path.suffix != ".pyc":
+            if path.is_file() and "__pycache__" not in path.parts and path.suffix != ".pyc" and not _built(path):
                 digest.update(f"{label}/{path.relative_to(folder).as_posix()}".encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()
+
+
+def _built(path: Path) -> bool:
+    """Whether ``path`` is the compiled motion kernel (or one being written): its sources name it."""
+    return path.name.startswith(("_kernel_", ".kernel-"))
 
 
 def _vendor(folder: Path, licenses: Path) -> None:
@@ -226,9 +232,10 @@ def _python_env(resources: Path) -> dict:
 def _stage(root: Path, name: str, script: str, page: str, core: Path) -> str:
     """Lay out the files of the FMU ``name`` under ``root``: the packages, its slave module ``script``,
     the binaries, the model description and the documentation ``page``; return the GUID."""
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "native", "fmi2")
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".kernel-*", *bundle.NOT_BUNDLED)
     resources = root / "resources"
     shutil.copytree(core, resources / "swimmer", ignore=ignore)
+    kernel_build.build(resources / "swimmer" / "motion")  # (a copy of the core may have changed kernel.c)
     shutil.copytree(ADAPTER, resources / "swimmer_fmu", ignore=ignore)
     _vendor(resources / bundle.VENDOR, root / "documentation" / "licenses")
     (resources / f"{name}.py").write_text(script)

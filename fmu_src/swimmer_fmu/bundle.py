@@ -43,6 +43,10 @@ VENDORED = ("threadpoolctl",)  #: those modules (BSD-3-Clause; their licences in
 CATEGORY = "swimmer.python"  #: the FMU log category of a refusal
 
 
+#: the adapter's folders that its FMUs do not carry: the sources of their binaries, and the FMI headers
+NOT_BUNDLED = frozenset({"native", "fmi2"})
+
+
 class BundleError(RuntimeError):
     """This FMU's packages cannot be loaded beside those in the process (``category``: its log category)."""
 
@@ -50,10 +54,12 @@ class BundleError(RuntimeError):
 
 
 def digest(folder: Path) -> str:
-    """SHA-256 (hex) of the Python sources under ``folder``, their names and contents (the same
-    fingerprint as ``swimmer.tools.cache.tree_digest``, which this file cannot import)."""
+    """SHA-256 (hex) of the sources under ``folder`` that an FMU carries (Python, and the motion kernel's C),
+    their names and contents (the same fingerprint as ``swimmer.tools.cache.tree_digest``, which this file
+    cannot import; the adapter's ``NOT_BUNDLED`` folders are left out)."""
     sha = hashlib.sha256()
-    for path in sorted(folder.rglob("*.py")):
+    for path in sorted(p for p in folder.rglob("*") if p.suffix in (".py", ".c", ".h")
+                       and not NOT_BUNDLED.intersection(p.relative_to(folder).parts)):
         sha.update(path.relative_to(folder).as_posix().encode() + b"\0" + path.read_bytes())
     return sha.hexdigest()
 

@@ -35,9 +35,8 @@ import swimmer  # noqa: E402
 from swimmer.model import defaults
 from swimmer.model.geometry import link_poses  # noqa: E402
 from swimmer.model.state import StateLayout  # noqa: E402
-from swimmer.motion import solver_state  # noqa: E402
 from swimmer.motion.equations import Swimmer  # noqa: E402
-from swimmer.motion.integrator import SimulationError, Stepper, Watchdog  # noqa: E402
+from swimmer.motion.integrator import SimulationError, Stepper, snapshot_mismatch  # noqa: E402
 
 from . import interface  # noqa: E402
 from .base import _LOADED, CheckedSlave  # noqa: E402
@@ -161,11 +160,11 @@ class SwimmerSlave(CheckedSlave):
                        "go back with fmi2SetFMUstate or fmi2Reset", refused=True)
         restarted = list(self._inputs.values()) != self._applied
         if restarted:
-            stepper = self._hold_inputs()
+            self._hold_inputs()
         _FORWARD.running.append(self)  # (what _core_logs does, inlined: this runs at every step)
-        stepper.watchdog = Watchdog(self._step_seconds, current_time, current_time + step_size)
+        stepper.advance_seconds = self._step_seconds
         try:
-            y = stepper.advance(current_time + step_size)
+            y = stepper.advance(current_time + step_size, land=restarted)
         except SimulationError as err:
             self._show(stepper.y)
             if err.kind == "contact":  # the run is over, not broken: fmi2Discard, and fmi2Terminated is true
@@ -180,7 +179,7 @@ class SwimmerSlave(CheckedSlave):
                        f"t={current_time!r}: {err}")
         finally:
             _FORWARD.running.pop()
-            stepper.watchdog = None
+            stepper.advance_seconds = None
         ahead = self._ahead.get(current_time + step_size)
         if ahead is not None and ahead[0] == y.tolist():
             self._values = ahead[1]
@@ -238,8 +237,7 @@ class SwimmerSlave(CheckedSlave):
             self._fail("swimmer.usage", f"this FMU state of {name} is incomplete "
                        f"(lacks {sorted(missing) or 'parameters'})", refused=True)
         if state["stepper"] is not None:
-            snapshot = state["stepper"].get("solver") if isinstance(state["stepper"], dict) else None
-            reason = solver_state.mismatch(snapshot, float(state["parameters"]["rtol"]))
+            reason = snapshot_mismatch(state["stepper"], self._layout.size, float(state["parameters"]["rtol"]))
             if reason:
                 self._fail("swimmer.usage", f"this FMU state of {name} cannot be restored: {reason}", refused=True)
 
@@ -259,19 +257,17 @@ class SwimmerSlave(CheckedSlave):
                        refused=True)
         self._inputs[name] = value  # takes effect at the next fmi2DoStep (zero-order hold)
 
-    def _hold_inputs(self) -> Stepper:
-        """Restart the integrator where it is, with the torques set since the last step: a change of
-        the inputs takes effect exactly at the step's start, and outputs computed ahead are dropped."""
-        stepper = self._stepper
+    def _hold_inputs(self) -> None:
+        """Go on with the torques set since the last step: the integrator starts again where it is, so
+        a change of the inputs takes effect exactly at the step's start (and the step then lands on its
+        end, where they may change again); outputs computed ahead are dropped."""
         self._applied = list(self._inputs.values())
-        self._swimmer.torque = np.array(self._applied)
         try:
             with self._core_logs():
-                self._stepper = Stepper(self._swimmer, stepper.y, stepper.rtol, stepper.t, stepper.next_step)
+                self._stepper.restart(self._applied)
         except SimulationError as err:
             self._fail("swimmer.integrator", str(err))
         self._ahead = {}
-        return self._stepper
 
     def _start(self, torque: list[float] | None = None) -> None:
         """Build the swimmer and its integrator from the parameters (checks every one of them), with

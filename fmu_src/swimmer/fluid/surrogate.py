@@ -325,6 +325,13 @@ class ChebyshevInertia:
         self._series = np.concatenate(series, axis=-1)
         self._orders = np.arange(degree + 1)
 
+    def series(self) -> np.ndarray:
+        """The interpolant's Chebyshev series in the scaled shape ``theta / half_width``: shape
+        ``(degree + 1,) * n + (2 + n, n + 3, n + 3)``, the body part, the fluid part, then
+        ``dM/dtheta_1 .. dM/dtheta_n`` (what ``evaluate`` sums; the compiled kernel evaluates it too)."""
+        size = self.n + 3
+        return self._series.reshape(self._series.shape[:-1] + (2 + self.n, size, size))
+
     def _check_range(self, theta: np.ndarray) -> np.ndarray:
         x = np.asarray(theta, dtype=float) / self.half_width
         if (np.abs(x) > 1.0).any():  # the method, not np.any: this runs at every right-hand side

@@ -46,16 +46,29 @@ class HingeFeedback:
         return [-self.Kp * (th - ref) - self.Kd * dth - heading
                 for th, dth, ref in zip(theta, dtheta, reference, strict=True)]
 
-    def law(self, n: int):
+    def law(self, n: int) -> "FeedbackLaw":
         """The law as a ``Swimmer`` torque function ``f(t, y) -> (n,)`` of the full state ``y`` of a
-        chain with ``n`` hinges (continuous feedback, no sampling)."""
+        chain with ``n`` hinges (continuous feedback, no sampling); the compiled kernel evaluates it
+        itself (``FeedbackLaw``)."""
         if self.theta_ref and len(self.theta_ref) != n:
             raise ValueError(f"theta_ref must have {n} entries (one per hinge), got {len(self.theta_ref)}")
-        layout = StateLayout(n)
-        beta = layout.pose.start + 2
-        omega = layout.velocity.start + 2
+        return FeedbackLaw(self, n)
 
-        def torque(t: float, y: np.ndarray) -> np.ndarray:
-            return np.array(self.torques(y[layout.theta].tolist(), y[layout.dtheta].tolist(), y[beta], y[omega]))
 
-        return torque
+@dataclass(frozen=True)
+class FeedbackLaw:
+    """``HingeFeedback`` ``feedback`` acting on a chain of ``n`` hinges: called as ``f(t, y)`` with the
+    full state ``y`` (its pose in the inertial frame), it gives the ``n`` torques."""
+
+    feedback: HingeFeedback
+    n: int
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        layout = StateLayout(self.n)
+        return np.array(self.feedback.torques(y[layout.theta].tolist(), y[layout.dtheta].tolist(),
+                                              y[layout.pose.start + 2], y[layout.velocity.start + 2]))
+
+    @property
+    def theta_ref(self) -> tuple:
+        """The reference shape, ``n`` entries (zeros when the law has none)."""
+        return self.feedback.theta_ref or (0.0,) * self.n

@@ -8,12 +8,11 @@ Nondimensional: lengths in ``a``, times in ``a / U``, masses in ``rho pi a^2``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _solve_spd
 
 from ..fluid.mass_matrix import GeneralisedMass
 from ..fluid.surrogate import InertiaModel, inertia_model
@@ -26,6 +25,7 @@ from ..model.checks import (
 from ..model.defaults import ADDED_MASS_TOL, L
 from ..model.geometry import ContactMonitor
 from ..model.state import Conserved, StateLayout
+from .kernel import KernelModel
 
 
 @dataclass
@@ -106,35 +106,15 @@ class Swimmer:
         layout = self.layout
         return y[layout.zeta], y[layout.theta], y[layout.pose]
 
+    @cached_property
+    def kernel(self) -> KernelModel:
+        """This swimmer's equations in the compiled kernel (``swimmer.motion.kernel``), made once."""
+        return KernelModel(self)
+
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """``dy/dt`` of the full state (reduced equations plus pose), shape ``(2n + 6,)``."""
-        layout = self.layout
-        zeta, theta, pose = self.split(y)
-        inertia = self.model.evaluate(theta)
-        M, dM = inertia.body + inertia.fluid, inertia.d_matrix
-        u, v, omega = zeta[0], zeta[1], zeta[2]
-        g = M @ zeta
-        dM_zeta = dM @ zeta  # (n, n+3): dM_m zeta
-        force = -(zeta[3:] @ dM_zeta)
-        force[0] += omega * g[1]
-        force[1] -= omega * g[0]
-        force[2] += v * g[0] - u * g[1]
-        force[3:] += 0.5 * (dM_zeta @ zeta) - self.k * theta
-        tau = self.torques(t, y)
-        if tau is not None:
-            force[3:] += tau
-        _, dzeta, info = _solve_spd(M, force)
-        if info:
-            raise np.linalg.LinAlgError(f"mass matrix not positive definite at theta={theta.tolist()}")
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        out = np.empty_like(y)
-        out[layout.velocity] = dzeta[:3]
-        out[layout.theta] = zeta[3:]
-        out[layout.dtheta] = dzeta[3:]
-        out[layout.pose] = (u * c - v * s, u * s + v * c, omega)
-        if tau is not None:
-            out[layout.work_index] = tau @ zeta[3:]  # dW/dt = tau . dtheta/dt
-        return out
+        """``dy/dt`` of the full state (reduced equations plus pose), shape ``(2n + 6,)`` (the kernel's)."""
+        self.kernel.set_torque(self.torque)
+        return self.kernel.rhs(t, y)
 
     def torques(self, t: float, y: np.ndarray) -> np.ndarray | None:
         """The hinge torques at ``(t, y)``, shape ``(n,)``, or ``None`` without torques.
@@ -151,42 +131,16 @@ class Swimmer:
         return tau
 
     def conserved(self, y: np.ndarray) -> Conserved:
-        """Energy and momenta of a state ``y`` (2n+6,) or of each row of ``y`` (samples, 2n+6).
+        """Energy and momenta of a state ``y`` (2n+6,) or of each row of ``y`` (samples, 2n+6): floats
+        for one state, arrays for rows.
 
-        This is the one place they are computed; every caller (CSV, checks, FMU) uses it. Rows are
-        evaluated together (one batched mass-matrix evaluation) and give arrays; one state takes a
-        scalar path (the FMU's per-step outputs, where numpy's per-call overhead dominates) and
-        gives floats. Both evaluate the same expressions (they agree to rounding, ~1e-16 relative).
+        This is the one place they are computed (in the kernel); every caller (CSV, checks, FMU) uses it.
         """
         y = np.asarray(y, dtype=float)
+        values = self.kernel.conserved(y.reshape(-1, self.layout.size))
         if y.ndim == 1:
-            return self._conserved_one(y)
-        layout = self.layout
-        zeta, theta = np.take(y, layout.zeta, axis=1), y[:, layout.theta]  # (``take``: C-ordered, as einsum sums)
-        x0, y0, beta = y[:, layout.pose].T
-        inertia = self.model.evaluate_many(theta)
-        t_body = 0.5 * np.einsum("si,sij,sj->s", zeta, inertia.body, zeta)
-        t_fluid = 0.5 * np.einsum("si,sij,sj->s", zeta, inertia.fluid, zeta)
-        pot = 0.5 * (theta**2) @ self.k
-        g = np.einsum("sij,sj->si", inertia.body + inertia.fluid, zeta)  # momenta in link 0's frame
-        c, s = np.cos(beta), np.sin(beta)
-        px, py = c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1]
-        return Conserved(E=t_body + t_fluid + pot, T_body=t_body, T_fluid=t_fluid, V=pot, px=px, py=py,
-                         h=g[:, 2] + x0 * py - y0 * px)
-
-    def _conserved_one(self, y: np.ndarray) -> Conserved:
-        layout = self.layout
-        zeta, theta = y[layout.zeta], y[layout.theta]
-        x0, y0, beta = y[layout.pose].tolist()
-        inertia = self.model.evaluate(theta)
-        body_zeta, fluid_zeta = inertia.body @ zeta, inertia.fluid @ zeta
-        t_body, t_fluid = 0.5 * float(zeta @ body_zeta), 0.5 * float(zeta @ fluid_zeta)
-        pot = 0.5 * float((theta * theta) @ self.k)
-        gx, gy, gw = (body_zeta[:3] + fluid_zeta[:3]).tolist()  # momenta in link 0's frame
-        c, s = math.cos(beta), math.sin(beta)
-        px, py = c * gx - s * gy, s * gx + c * gy
-        return Conserved(E=t_body + t_fluid + pot, T_body=t_body, T_fluid=t_fluid, V=pot, px=px, py=py,
-                         h=gw + x0 * py - y0 * px)
+            return Conserved(*values[0].tolist())
+        return Conserved(*(values[:, i].copy() for i in range(values.shape[1])))
 
     def clearance(self, y: np.ndarray) -> tuple[float, tuple[int, int]]:
         """Signed contact margin of state ``y`` and the pair that sets it (see ``geometry.ContactMonitor``)."""

@@ -15,12 +15,13 @@ a run that would take far longer than allowed, naming why it is slow.
 
 from __future__ import annotations
 
+import base64
+import ctypes
 import math
 import time
 from collections.abc import Callable
 
 import numpy as np
-from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
 from ..fluid.surrogate import DirectInertia, HybridInertia
@@ -28,7 +29,7 @@ from ..model.checks import check_positive, check_rtol, check_vector
 from ..model.defaults import ATOL_RATIO, DT_OUT, RTOL
 from ..model.geometry import ContactError
 from ..tools import interrupts
-from . import solver_state
+from . import kernel
 from .equations import Swimmer
 from .trajectory import SampleSink, Trajectory
 
@@ -81,11 +82,13 @@ class Watchdog:
 
 
 class Stepper:
-    """One trajectory of ``swimmer`` from ``y0`` at ``t0``, advanced on demand.
+    """One trajectory of ``swimmer`` from ``y0`` at ``t0``, advanced on demand by the compiled kernel.
 
-    The pose is integrated relative to the initial pose ``(x0, y0, beta0)`` and mapped back on
-    output, so a translated or rotated start gives bit-for-bit the same shape and velocity
-    history, and the pose moved by exactly that rigid motion (the model's symmetry).
+    The kernel (``swimmer.motion.kernel``) integrates with DOP853 as scipy defines it, relative to
+    the initial pose ``(x0, y0, beta0)`` and mapped back on output, so a translated or rotated start
+    gives bit-for-bit the same shape and velocity history, and the pose moved by exactly that rigid
+    motion (the model's symmetry). A step's interpolant is computed only when a time inside the step
+    is asked for.
 
     Parameters
     ----------
@@ -97,48 +100,61 @@ class Stepper:
     t0 : float
         Initial time.
     first_step : float, optional
-        The integrator's first step size (default: scipy's estimate, two more right-hand side
-        evaluations). A restart within a run (a new hinge torque) passes the step size the previous
-        stepper would have taken next (``next_step``).
+        The integrator's first step size (default: scipy's estimate, one more right-hand side
+        evaluation).
 
     ``watchdog`` (a ``Watchdog``) and ``progress`` (a callable of the time) may be set at any time
-    (default ``None``): both are called at every right-hand side evaluation, so that a run that
-    would take too long stops, and a progress bar moves even within one long step.
+    (default ``None``): both are called after every ``BATCH`` steps, and before every direct fluid
+    solve (which may take seconds), so that a run that would take too long stops, and a progress bar
+    moves even within one long step. ``advance_seconds`` (default ``None``), if set, is a wall-clock
+    limit of each ``advance`` or ``sample`` that has to step: each gets a ``Watchdog`` of its own (the
+    FMU's limit of one ``fmi2DoStep``).
     """
+
+    BATCH = 32  #: steps the kernel takes between the watchdog's checks
 
     def __init__(self, swimmer: Swimmer, y0, rtol: float = RTOL, t0: float = 0.0, first_step: float | None = None):
         self.swimmer = swimmer
         self.watchdog: Watchdog | None = None
         self.progress: Callable[[float], None] | None = None
+        self.advance_seconds: float | None = None
         self.rtol = check_rtol(rtol)
-        self._pose = swimmer.layout.pose
-        y0 = check_vector("initial state", y0, swimmer.layout.size)
+        self._size = swimmer.layout.size
+        y0 = check_vector("initial state", y0, self._size)
         value, pair = swimmer.clearance(y0)
         if value <= 0.0:
             raise ValueError(f"initial shape has links {pair[0]} and {pair[1]} touching or overlapping")
         self.t, self.y = float(t0), y0
-        self._origin = y0[self._pose].copy()
-        relative = y0.copy()
-        relative[self._pose] = 0.0
-        # one solver for the whole trajectory: stepped on demand, sampled on its dense output
-        try:
-            self._solver = DOP853(self._rhs, self.t, relative, np.inf, rtol=self.rtol, atol=ATOL_RATIO * self.rtol,
-                                  first_step=first_step)
-        except (ValueError, np.linalg.LinAlgError) as err:  # its first evaluations failed
-            raise SimulationError(f"the integrator could not start at t={self.t:.10g}: {err}", self.t) from err
-        # DOP853 allocates its stage array with np.empty: until the first step it holds whatever was in
-        # memory (NaN or inf at times), which a snapshot then carries (the FMU's state failed to
-        # serialise, now and then). The steps overwrite it before use: zeros change no result.
-        self._solver.K_extended.fill(0.0)
-        self._dense = None  # interpolant of the last accepted step
-        self._interpolated: tuple = (None, {})  # (interpolant, {time: state}) of the last interpolate
+        self._model = swimmer.kernel
+        self._model.set_torque(swimmer.torque)
+        self._solver = kernel.KernelSolver(self._model)
+        self._interpolated: tuple = (-1, {})  # (nfev, {time: state}) of the last interpolate
+        self._start(first_step)
 
-    def _rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+    def _start(self, first_step: float | None) -> None:
+        """Start the kernel's solver at ``(t, y)``."""
+        y = np.ascontiguousarray(self.y, dtype=float)
+        code = kernel.library().swk_solver_start(self._solver.ptr, self._model._ptr, self.rtol, ATOL_RATIO * self.rtol,
+                                                 self.t, y.ctypes.data, first_step or 0.0)
+        if code:
+            err = self._model.error(code)
+            if not isinstance(err, Exception):
+                raise err
+            raise SimulationError(f"the integrator could not start at t={self.t:.10g}: {err}", self.t) from err
+
+    def restart(self, torque) -> None:
+        """Go on from ``(t, y)`` with new hinge torques (``n`` constant values): the integrator starts
+        again there (one right-hand side evaluation), with the step size it would have taken next."""
+        self.swimmer.torque = check_vector("torque", torque, self.swimmer.n)
+        self._model.set_torque(self.swimmer.torque)
+        self._start(self.next_step)
+
+    def _tick(self) -> None:
+        t = kernel.library().swk_solver_time(self._solver.ptr)
         if self.watchdog is not None:
             self.watchdog.check(t)
         if self.progress is not None:
             self.progress(t)
-        return self.swimmer.rhs(t, y)
 
     def _stall_cause(self) -> str:
         """Why the run is slow, for the watchdog's message."""
@@ -150,81 +166,69 @@ class Stepper:
         if isinstance(model, DirectInertia):
             return (f"every right-hand side needs {1 + 4 * n} direct fluid solves ({model.method}, {n + 1} links; "
                     "the surrogate serves 2 and 3 links with the automatic 'bie')")
-        return (f"the integrator's step size is {self._solver.h_abs:.3g} (a/U): the motion has a time scale that "
+        return (f"the integrator's step size is {self.next_step:.3g} (a/U): the motion has a time scale that "
                 "short (stiff springs, a large velocity, or links about to touch)")
-
-    def _absolute(self, relative: np.ndarray) -> np.ndarray:
-        """The state (or rows of states) with the pose mapped from the initial pose's frame back to
-        the inertial one (element-wise, so a row gets the same bits alone or in a batch)."""
-        x0, y0, beta0 = self._origin
-        c, s = math.cos(beta0), math.sin(beta0)
-        out = relative.copy()
-        ix, iy, ibeta = range(self._pose.start, self._pose.stop)
-        dx, dy, dbeta = relative[..., ix], relative[..., iy], relative[..., ibeta]
-        out[..., ix], out[..., iy], out[..., ibeta] = x0 + c * dx - s * dy, y0 + s * dx + c * dy, beta0 + dbeta
-        return out
 
     @property
     def next_step(self) -> float:
         """The step size the integrator would try next."""
-        return float(self._solver.h_abs)
+        return kernel.library().swk_solver_next_step(self._solver.ptr)
 
     @property
     def step_end(self) -> float:
         """End of the integrator's last accepted step: ``interpolate`` serves times up to it."""
-        return self._solver.t
-
-    def interpolate(self, times) -> np.ndarray:
-        """States at ``times`` (within the last accepted step, ``t <= times <= step_end``) from its
-        interpolant, shape ``(len(times), 2n+6)``; nothing is integrated and nothing moves.
-
-        Row ``i`` is bit-identical to the state ``advance(times[i])`` would compute (the same
-        element-wise arithmetic), so a caller may compute outputs for coming samples in one batch;
-        ``advance`` to one of these times then returns the row instead of evaluating it again.
-        """
-        times = np.asarray(times, dtype=float)
-        if self._dense is None or times.size == 0 or times.min() < self._dense.t_old or times.max() > self.step_end:
-            raise ValueError(f"interpolate serves times within the last step [{self.t}, {self.step_end}]")
-        out = self._absolute(self._dense(times).T)
-        self._interpolated = (self._dense, dict(zip(times.tolist(), out, strict=True)))  # advance reuses them
-        return out
-
-    def _clearance(self, y: np.ndarray) -> float:
-        return self.swimmer.clearance(y)[0]
-
-    def snapshot(self) -> dict:
-        """The whole integrator state as plain floats and lists (JSON-serialisable, exact on round trip).
-
-        ``restore`` of it continues the trajectory bit for bit, whatever was done in between. The
-        solver's part (``solver_state``) records the scipy version and ``rtol``.
-        """
-        return {"t": self.t, "y": self.y.tolist(), "origin": self._origin.tolist(),
-                "solver": solver_state.save(self._solver, self.rtol), "has_dense": self._dense is not None}
-
-    def restore(self, snapshot: dict) -> None:
-        """Return to a state taken by ``snapshot`` (of a stepper of the same swimmer and tolerance).
-
-        Raises ``ValueError`` (``solver_state.SnapshotMismatch`` among them), changing nothing,
-        for a snapshot of another state length, scipy version or tolerance.
-        """
-        n = len(self.y)
-        if len(snapshot["y"]) != n:
-            raise ValueError(f"the snapshot is of a state of length {len(snapshot['y'])}, this stepper's is {n}")
-        solver = self._solver
-        solver_state.restore(solver, snapshot["solver"], self.rtol)
-        # the last step's interpolant is a function of the restored fields: rebuilding it gives the
-        # same polynomial bit for bit (its extra stages are not counted, so nfev stays as saved)
-        self._dense = solver.dense_output() if snapshot["has_dense"] else None
-        solver.nfev = snapshot["solver"]["fields"]["nfev"]
-        self.t, self.y, self._origin = float(snapshot["t"]), np.array(snapshot["y"]), np.array(snapshot["origin"])
+        return kernel.library().swk_solver_time(self._solver.ptr)
 
     @property
     def nfev(self) -> int:
         """Right-hand side evaluations so far."""
-        return self._solver.nfev
+        return kernel.library().swk_solver_nfev(self._solver.ptr)
 
-    def advance(self, t_end: float) -> np.ndarray:
+    def _solver_state(self) -> tuple[float, np.ndarray]:
+        """The kernel's time and (absolute) state: the end of its last step."""
+        out = np.empty(self._size)
+        t = kernel.library().swk_solver_state(self._solver.ptr, self._model._ptr, out.ctypes.data)
+        return t, out
+
+    def interpolate(self, times) -> np.ndarray:
+        """States at ``times`` (non-decreasing, within the last accepted step, ``t <= times <= step_end``)
+        from its interpolant, shape ``(len(times), 2n+6)``; nothing is integrated and nothing moves.
+
+        Row ``i`` is bit-identical to the state ``advance(times[i])`` would compute (the same kernel
+        function gives both), so a caller may compute outputs for coming samples in one batch.
+        """
+        times = np.ascontiguousarray(times, dtype=float)
+        if times.size == 0 or times.min() < self.t or times.max() > self.step_end or (np.diff(times) < 0).any():
+            raise ValueError(f"interpolate serves non-decreasing times within the last step [{self.t}, "
+                             f"{self.step_end}]")
+        out = self._sample(times, math.inf, steps=0)
+        self._interpolated = (self.nfev, dict(zip(times.tolist(), out, strict=True)))  # advance reuses them
+        return out
+
+    def snapshot(self) -> dict:
+        """The whole integrator state (JSON-serialisable, exact on a round trip): the stepper's time
+        and state, and the kernel's solver state (base64 of its bytes: a format number and a CRC-32).
+        ``restore`` of it continues the trajectory bit for bit, whatever was done in between."""
+        return {"t": self.t, "y": self.y.tolist(), "kernel": base64.b64encode(self._solver.save()).decode("ascii")}
+
+    def restore(self, snapshot: dict) -> None:
+        """Return to a state taken by ``snapshot`` (of a stepper of the same swimmer and tolerance).
+
+        Raises ``ValueError`` (``kernel.SnapshotMismatch``), changing nothing, for a snapshot of another
+        state length, format or tolerance, or a damaged one.
+        """
+        reason = snapshot_mismatch(snapshot, self._size, self.rtol)
+        if reason:
+            raise kernel.SnapshotMismatch(f"cannot restore the integrator's state: {reason}")
+        self._solver.load(base64.b64decode(snapshot["kernel"]), self.rtol)
+        self.t, self.y = float(snapshot["t"]), np.array(snapshot["y"], dtype=float)
+        self._interpolated = (-1, {})
+
+    def advance(self, t_end: float, land: bool = False) -> np.ndarray:
         """Integrate to ``t_end >= t`` and return the state there (shape ``(2n+6,)``).
+
+        ``land``: no step goes beyond ``t_end`` (the last one ends on it), as where the torques change
+        there (the FMU's inputs); by default the steps go on past it, and ``t_end`` is interpolated.
 
         Raises
         ------
@@ -238,44 +242,121 @@ class Stepper:
             raise ValueError(f"cannot advance backwards from t={self.t} to t={t_end}")
         if t_end == self.t:
             return self.y
-        solver = self._solver
-        dense, known = self._interpolated
-        if t_end <= solver.t and dense is self._dense and t_end in known:
+        nfev, known = self._interpolated
+        if not land and t_end in known and nfev == self.nfev:  # (no step or restart since interpolate)
             self.t, self.y = t_end, known[t_end].copy()
             return self.y
-        while solver.t < t_end:
-            t_old, y_old = solver.t, solver.y.copy()
-            try:  # (the interpolant's extra stages evaluate the right-hand side too)
-                message = solver.step()
-                dense = solver.dense_output() if solver.status != "failed" else None
-            except Stalled as err:
-                self.t, self.y = t_old, self._absolute(y_old)
-                raise SimulationError(f"stopped by the watchdog: {err}: {self._stall_cause()}", t_old,
-                                      kind="stalled") from None
-            except (ValueError, np.linalg.LinAlgError) as err:
-                self.t, self.y = t_old, self._absolute(y_old)
-                kind = "contact" if isinstance(err, ContactError) else "integrator"
-                what = "links touch" if kind == "contact" else "the right-hand side (mass matrix or torques) failed"
-                raise SimulationError(f"{what} in the step after t={t_old:.10g}: {err}", t_old, kind=kind) from err
-            if solver.status == "failed":
-                self.t, self.y = t_old, self._absolute(y_old)
-                raise SimulationError(f"integrator failed at t={t_old:.10g}: {message}", t_old)
-            self._check_events(t_old, y_old, solver.t, solver.y, dense)
-            self._dense = dense
-        self.t, self.y = t_end, self._absolute(self._dense(t_end))
+        self.sample(np.array([t_end]), land)
         return self.y
 
-    def _check_events(self, t_old, y_old, t_new, y_new, dense) -> None:
+    def sample(self, times, land: bool = False) -> np.ndarray:
+        """The states at ``times`` (increasing, after ``t``), shape ``(len(times), 2n+6)``; the stepper
+        is then at the last of them. ``land``: no step goes beyond the last time.
+
+        Raises ``SimulationError`` as ``advance`` does; its ``samples`` are the rows computed before
+        the stop (``(times, states)``), and the stepper is at the stop.
+        """
+        times = np.ascontiguousarray(times, dtype=float)
+        if times.size == 0 or times[0] < self.t or (np.diff(times) <= 0).any():
+            raise ValueError(f"sample needs increasing times from t={self.t} on")
+        if self.advance_seconds is None:
+            out = self._sample(times, times[-1] if land else math.inf, self.BATCH)
+        else:
+            saved, self.watchdog = self.watchdog, Watchdog(self.advance_seconds, self.t, times[-1])
+            try:
+                out = self._sample(times, times[-1] if land else math.inf, self.BATCH)
+            finally:
+                self.watchdog = saved
+        self.t, self.y = float(times[-1]), out[-1].copy()
+        return out
+
+    def _sample(self, times: np.ndarray, t_bound: float, steps: int) -> np.ndarray:
+        lib, model = kernel.library(), self._model
+        out = np.empty((len(times), self._size))
+        filled = ctypes.c_int(0)
+        model.hook = self._tick  # (only while this stepper steps: not in the conserved quantities, say)
+        try:
+            return self._step_through(lib, model, times, out, filled, t_bound, steps)
+        finally:
+            model.hook = None
+
+    def _step_through(self, lib, model, times, out, filled, t_bound: float, steps: int) -> np.ndarray:
+        while True:
+            code = lib.swk_sample(self._solver.ptr, model._ptr, len(times), times.ctypes.data, out.ctypes.data,
+                                  t_bound, steps, ctypes.byref(filled))
+            if code == kernel.OK:
+                return out
+            try:
+                if code == kernel.MORE:
+                    self._tick()
+                elif code == kernel.CHECK:
+                    self._check_events()
+                elif steps == 0 and code == kernel.BAD_TIME:
+                    raise ValueError("interpolate serves times within the last step only")
+                else:
+                    self._fail(code)
+            except Stalled as err:
+                stop = self._stopped(f"stopped by the watchdog: {err}: {self._stall_cause()}", "stalled")
+                stop.samples = (times[: filled.value], out[: filled.value])
+                raise stop from None
+            except BaseException as err:  # (SimulationError, or an interrupt: the caller keeps what was computed)
+                err.samples = (times[: filled.value], out[: filled.value])
+                raise
+
+    def _stopped(self, message: str, kind: str) -> SimulationError:
+        """The stepper put at the kernel's time (the start of the step that failed), and the error."""
+        self.t, self.y = self._solver_state()
+        return SimulationError(message.format(t=self.t), self.t, kind=kind)
+
+    def _fail(self, code: int) -> None:
+        if code == kernel.TOO_SMALL:
+            raise self._stopped("integrator failed at t={t:.10g}: Required step size is less than spacing between "
+                                "numbers.", "integrator")
+        err = self._model.error(code)
+        if isinstance(err, Stalled):
+            raise err
+        if not isinstance(err, Exception):  # an interrupt, from a callback
+            raise err
+        kind = "contact" if isinstance(err, ContactError) else "integrator"
+        what = "links touch" if kind == "contact" else "the right-hand side (mass matrix or torques) failed"
+        raise self._stopped(f"{what} in the step after t={{t:.10g}}: {err}", kind) from err
+
+    def _clearance(self, y: np.ndarray) -> float:
+        return self.swimmer.clearance(y)[0]
+
+    def _check_events(self) -> None:
+        t_new, y_new = self._solver_state()
         if self._clearance(y_new) > 0.0:
             return
-        t_hit = brentq(lambda t: self._clearance(dense(t)), t_old, t_new, xtol=1e-12)
-        y_hit = self._absolute(dense(t_hit))
-        self.t, self.y, self._dense = t_hit, y_hit, dense
+        t_old = kernel.library().swk_solver_step_start(self._solver.ptr)
+
+        def at(t: float) -> np.ndarray:
+            return self._sample(np.array([t]), math.inf, steps=0)[0]
+
+        t_hit = brentq(lambda t: self._clearance(at(t)), t_old, t_new, xtol=1e-12)
+        y_hit = at(t_hit)
+        self.t, self.y = t_hit, y_hit
         _, pair = self.swimmer.clearance(y_hit)
         theta = self.swimmer.split(y_hit)[1]
         angles = ", ".join(f"theta{i + 1}={v:.6g}" for i, v in enumerate(theta))
         raise SimulationError(f"links {pair[0]} and {pair[1]} touch at t={t_hit:.10g} ({angles} rad)", t_hit,
                               kind="contact")
+
+
+def snapshot_mismatch(snapshot, size: int, rtol: float) -> str | None:
+    """Why a ``Stepper`` of a state of ``size`` entries and tolerance ``rtol`` cannot restore ``snapshot``
+    (``Stepper.snapshot``), or ``None`` if it can."""
+    if not isinstance(snapshot, dict) or set(snapshot) != {"t", "y", "kernel"}:
+        return "it is not a snapshot of the integrator"
+    if not isinstance(snapshot["y"], list):
+        return "it is not a snapshot of the integrator"
+    if len(snapshot["y"]) != size:
+        return f"it is of a state of length {len(snapshot['y'])}, this stepper's is {size}"
+    try:
+        data = base64.b64decode(snapshot["kernel"], validate=True)
+    except (TypeError, ValueError):
+        return "its solver state is not base64"
+    return kernel.state_mismatch(data, size, rtol)
 
 
 def output_times(t_end: float, dt_out: float) -> np.ndarray:
@@ -318,30 +399,28 @@ def simulate(swimmer: Swimmer, y0, t_end: float, dt_out: float = DT_OUT, rtol: f
         stepper.watchdog = Watchdog(max_seconds, 0.0, times[-1])
     stepper.progress = progress
     chunks: list[Trajectory] = []
-    pending: list[tuple[float, np.ndarray]] = []  # (time, state): one append each, so never half a sample
 
-    def hand_on() -> None:
-        if pending:
-            t, y = np.array([p[0] for p in pending]), np.array([p[1] for p in pending])
+    def hand_on(t: np.ndarray, y: np.ndarray) -> None:
+        if len(t):
             chunk = Trajectory(t, y, swimmer.conserved(y), swimmer.n, stepper.nfev, swimmer.layout.work)
-            with interrupts.held():  # handed on whole, or not at all (then the ``finally`` below does it)
+            with interrupts.held():  # handed on whole, or not at all
                 chunks.append(chunk)
-                pending.clear()
                 if sink is not None:
                     sink(chunk)
 
-    try:
-        for t in times:
-            try:
-                state = stepper.advance(t)
-            except SimulationError as err:
-                pending.append((err.time, stepper.y.copy()))
-                hand_on()
-                err.trajectory = Trajectory.concatenate(chunks)
-                raise
-            pending.append((float(t), state.copy()))
-            if len(pending) == CHUNK:
-                hand_on()
-    finally:  # an interrupt (KeyboardInterrupt, SystemExit) keeps what was computed
-        hand_on()
+    for first in range(0, len(times), CHUNK):
+        chunk = times[first : first + CHUNK]
+        try:
+            states = stepper.sample(chunk)
+        except SimulationError as err:
+            done, rows = err.samples
+            hand_on(np.append(done, err.time), np.vstack([rows, stepper.y]))
+            err.trajectory = Trajectory.concatenate(chunks)
+            raise
+        except BaseException as err:  # an interrupt (KeyboardInterrupt, SystemExit) keeps what was computed
+            samples = getattr(err, "samples", None)
+            if samples is not None:
+                hand_on(*samples)
+            raise
+        hand_on(chunk, states)
     return Trajectory.concatenate(chunks)

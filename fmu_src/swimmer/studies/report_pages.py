@@ -21,7 +21,8 @@ from importlib import metadata
 from pathlib import Path
 
 DEFAULT_FMUS = ("dist/Swimmer1.fmu", "dist/Swimmer2.fmu", "dist/Swimmer3.fmu")
-BENCHMARK_FILES = ("tests/test_benchmarks.py", "tests/test_benchmarks_fmu.py", "tests/test_benchmarks_cosim.py")
+BENCHMARK_FILES = ("tests/test_benchmarks.py", "tests/test_benchmarks_fmu.py", "tests/test_benchmarks_cosim.py",
+                   "tests/test_benchmarks_kernel.py")
 PACKAGES = ("swimmer-fmu", "numpy", "scipy", "fmpy", "pythonfmu", "pytest-benchmark")
 CHECKS_LINK = "[`harness/checks.py`](../harness/checks.py)"
 
@@ -306,7 +307,8 @@ def performance_page(data: dict, root: Path) -> list[str]:
     commit = data.get("commit_info", {})
     lines = ["# Performance", "", *generated_banner("performance"),
              "Timings of the benchmark tests (`tests/test_benchmarks.py`, the core; `tests/test_benchmarks_fmu.py`, "
-             "the FMU; `tests/test_benchmarks_cosim.py`, the coupled system), as pytest-benchmark measured them. "
+             "the FMU; `tests/test_benchmarks_cosim.py`, the coupled system; `tests/test_benchmarks_kernel.py`, the "
+             "compiled kernel beside scipy's path), as pytest-benchmark measured them. "
              "The targets, and whether they are met, are in each file's docstring and in `docs/findings.md`. "
              "The machine may have been shared: compare figures within one page, not across machines.", "",
              "## The run", "",

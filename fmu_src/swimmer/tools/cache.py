@@ -44,9 +44,10 @@ _SETTINGS: dict[str, Path | None] = {}
 
 
 def tree_digest(folder: Path) -> str:
-    """SHA-256 (hex) of the Python sources under ``folder``, their names and contents."""
+    """SHA-256 (hex) of the sources under ``folder`` (Python, and the motion kernel's C with its
+    generated tables), their names and contents."""
     digest = hashlib.sha256()
-    for path in sorted(folder.rglob("*.py")):
+    for path in sorted(p for p in folder.rglob("*") if p.suffix in (".py", ".c", ".h")):
         digest.update(path.relative_to(folder).as_posix().encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()
 
