@@ -128,6 +128,7 @@ class Stepper:
         self._model = swimmer.kernel
         self._model.set_torque(swimmer.torque)
         self._solver = kernel.KernelSolver(self._model)
+        self._swk_sample = kernel.library().swk_sample
         self._interpolated: tuple = (-1, {})  # (nfev, {time: state}) of the last interpolate
         self._start(first_step)
 
@@ -246,7 +247,7 @@ class Stepper:
         if not land and t_end in known and nfev == self.nfev:  # (no step or restart since interpolate)
             self.t, self.y = t_end, known[t_end].copy()
             return self.y
-        self.sample(np.array([t_end]), land)
+        self._sample_checked(np.array([t_end]), land)
         return self.y
 
     def sample(self, times, land: bool = False) -> np.ndarray:
@@ -257,8 +258,12 @@ class Stepper:
         the stop (``(times, states)``), and the stepper is at the stop.
         """
         times = np.ascontiguousarray(times, dtype=float)
-        if times.size == 0 or times[0] < self.t or (np.diff(times) <= 0).any():
+        if times.size == 0 or times[0] < self.t or (times[1:] <= times[:-1]).any():
             raise ValueError(f"sample needs increasing times from t={self.t} on")
+        return self._sample_checked(times, land)
+
+    def _sample_checked(self, times: np.ndarray, land: bool) -> np.ndarray:
+        """``sample`` of times already checked."""
         if self.advance_seconds is None:
             out = self._sample(times, times[-1] if land else math.inf, self.BATCH)
         else:
@@ -271,19 +276,20 @@ class Stepper:
         return out
 
     def _sample(self, times: np.ndarray, t_bound: float, steps: int) -> np.ndarray:
-        lib, model = kernel.library(), self._model
+        model = self._model
         out = np.empty((len(times), self._size))
         filled = ctypes.c_int(0)
         model.hook = self._tick  # (only while this stepper steps: not in the conserved quantities, say)
         try:
-            return self._step_through(lib, model, times, out, filled, t_bound, steps)
+            return self._step_through(model, times, out, filled, t_bound, steps)
         finally:
             model.hook = None
 
-    def _step_through(self, lib, model, times, out, filled, t_bound: float, steps: int) -> np.ndarray:
+    def _step_through(self, model, times, out, filled, t_bound: float, steps: int) -> np.ndarray:
+        arguments = (self._solver.ptr, model._ptr, len(times), times.ctypes.data, out.ctypes.data, t_bound, steps,
+                     ctypes.byref(filled))
         while True:
-            code = lib.swk_sample(self._solver.ptr, model._ptr, len(times), times.ctypes.data, out.ctypes.data,
-                                  t_bound, steps, ctypes.byref(filled))
+            code = self._swk_sample(*arguments)
             if code == kernel.OK:
                 return out
             try:

@@ -34,13 +34,14 @@ surrogate's box ends at 0.8), which made such runs 100 times slower and ended so
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
 from ..fluid.surrogate import CONTACT_MARGIN, contact_free_half_width
 from ..model.defaults import RTOL, L
 from ..motion.equations import Swimmer
-from ..motion.integrator import CHUNK, SimulationError, Stepper, Watchdog, output_times
+from ..motion.integrator import SimulationError, Stepper, Watchdog, output_times
 
 DEPARTURE = math.pi / 2  #: the turn of link 0 (rad) beyond which a run has departed from its course
 SAMPLE_DT = 0.05  #: sampling interval of the maxima (units a/U)
@@ -69,25 +70,15 @@ def finite_run(b: float, k, eps: float, l: float = L, t_end: float = 80.0, rtol:
         stepper, out["status"] = None, 2
     if stepper is not None:
         stepper.watchdog = Watchdog(max_seconds, 0.0, t_end)
-        times = output_times(t_end, dt)[1:]
-        for first in range(0, len(times), CHUNK):  # (sampled in chunks: one call into the kernel each)
-            error = None
+        for t in output_times(t_end, dt)[1:]:
             try:
-                chunk, states = times[first : first + CHUNK], stepper.sample(times[first : first + CHUNK])
+                y = stepper.advance(t)
             except SimulationError as err:
-                (chunk, states), error = err.samples, err
-            left = False
-            for t, state in zip(chunk.tolist(), states, strict=True):
-                y = state
-                if record_sample(out, t, abs(y[ibeta] - y0[ibeta]), float(np.abs(y[layout.theta]).max()),
-                                 departure, bend):
-                    left = True
-                    break
-            if left:
+                y, out["t_reached"] = stepper.y, float(err.time)
+                out["status"] = 2 if err.kind == "contact" else 3
                 break
-            if error is not None:
-                y, out["t_reached"] = stepper.y, float(error.time)
-                out["status"] = 2 if error.kind == "contact" else 3
+            if record_sample(out, float(t), abs(y[ibeta] - y0[ibeta]), float(np.abs(y[layout.theta]).max()),
+                             departure, bend):
                 break
     first, last = (float(swimmer.conserved(state[None, :]).E[0]) for state in (y0, y))  # one at a time, as the FMU
     out["energy_drift"] = abs(last - first) / first
@@ -95,6 +86,7 @@ def finite_run(b: float, k, eps: float, l: float = L, t_end: float = 80.0, rtol:
     return out
 
 
+@lru_cache(maxsize=256)
 def bend_limit(b: float, l: float, n: int) -> float:
     """The hinge angle (rad) beyond which a run of a chain with ``n`` hinges is ``bent``:
     ``BEND_FRACTION`` of the contact-free bend."""
