@@ -2,7 +2,8 @@
 side, ``oracle.py``), in one pytest-benchmark run: read the ratios off the table of each group.
 
 Targets (issue 24): the two-link paper run (T = 80, rtol 1e-10, samples every 0.01) at most 20 ms and
-at least 15 times faster than scipy's path; the three-link one at least 5 times faster.
+at least 15 times faster than scipy's path; the three-link one at least 5 times faster; a fresh
+process's first run at most 1 s over its second (``extra_info``: ``first`` and ``warm``).
 """
 
 import numpy as np
@@ -50,3 +51,36 @@ def test_bench_rhs(benchmark, path):
     benchmark.group = "right-hand side, two links"
     function = swimmer.rhs if path == "kernel" else (lambda t, y: oracle.rhs(swimmer, t, y))
     assert benchmark(function, 0.0, y).shape == y.shape
+
+
+FIRST_RUN = """
+import json, time
+started = time.perf_counter()
+from swimmer.motion.equations import Swimmer
+from swimmer.motion.integrator import simulate
+imported = time.perf_counter()
+swimmer = Swimmer(0.1, [0.35])
+run = simulate(swimmer, swimmer.state(theta=[0.1]), 80.0)
+first = time.perf_counter()
+simulate(swimmer, swimmer.state(theta=[0.1]), 80.0)
+print(json.dumps({"imports": imported - started, "first": first - imported, "warm": time.perf_counter() - first}))
+"""
+
+
+def test_bench_first_run_in_a_fresh_process(benchmark):
+    """A fresh process's first two-link paper run (the kernel loaded, the surrogate read from the cache and
+    handed over) against its second; target: at most 1 s more (the imports are timed apart)."""
+    import json
+    import subprocess
+    import sys
+
+    subprocess.run([sys.executable, "-c", FIRST_RUN], check=True, capture_output=True)  # (the cache filled)
+    times = []
+
+    def fresh():
+        out = subprocess.run([sys.executable, "-c", FIRST_RUN], check=True, capture_output=True, text=True)
+        times.append(json.loads(out.stdout))
+
+    benchmark.pedantic(fresh, rounds=3, iterations=1)
+    benchmark.extra_info.update({key: round(min(t[key] for t in times), 4) for key in times[0]})
+    assert len(times) == 3 and all(min(t.values()) > 0 for t in times)
