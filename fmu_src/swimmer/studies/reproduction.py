@@ -383,7 +383,14 @@ def three_links(page: Page) -> None:
               "The volume was also searched to k1, k2 = 10 (step 0.1 in k, 0.04 in b, by hand on 2026-12-21): still "
               "one main region, with thin strips along k1 = 0.35 or k2 = 0.35 that split off for b near 0.7, all "
               "bending. The paper's small region may lie where neither search looked, or come from its coarser "
-              "added mass; **unexplained**.")
+              "added mass; **unexplained**.",
+              "**Finite perturbations** (the paper judges three links by the linear verdict alone): "
+              "[`findings.md`](findings.md#finite-perturbations) has `swimmer sweep nonlinear` from theta1(0) = 0.01 "
+              "on the k1 = k2 section (b 0.02 to 0.65) and on (k1, k2) slices at b = 0.1 and 0.2, 64 x 64 each, "
+              "against the linear verdict on the same grids. As for two links, a band of linearly stable bodies "
+              "along the stiff-spring edge leaves the coast (a third of the stable points on the section, against "
+              "a fifth for two links), and bodies just beyond the soft-spring edge keep their course. Those 12,288 "
+              "runs are not repeated for this page (half an hour on two cores with the surrogates to build).")
 
 
 def model_and_method(page: Page) -> None:
