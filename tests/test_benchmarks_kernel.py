@@ -83,4 +83,4 @@ def test_bench_first_run_in_a_fresh_process(benchmark):
 
     benchmark.pedantic(fresh, rounds=3, iterations=1)
     benchmark.extra_info.update({key: round(min(t[key] for t in times), 4) for key in times[0]})
-    assert len(times) == 3 and all(min(t.values()) > 0 for t in times)
+    assert times and all(min(t.values()) > 0 for t in times)  # (once, untimed, under pytest-xdist)

@@ -520,7 +520,7 @@ def connect(scheduler: str | None, workers: int | None):
     count = workers or len(os.sched_getaffinity(0))
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # the workers inherit it (see swimmer/__init__.py)
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)  # (a worker's errors reach the client with its task)
     return Client(cluster)
 
 
