@@ -55,9 +55,23 @@ def binaries(fmus, tmp_path_factory) -> list[Path]:
     return found
 
 
-def test_no_symbol_needs_a_glibc_above_the_floor(binaries):
+@pytest.fixture(scope="module")
+def kernels(fmus, tmp_path_factory) -> list[Path]:
+    """The motion kernel (``resources/swimmer/motion/_kernel_*.so``) of the session's Swimmer1/2/3.fmu, unpacked."""
+    folder = tmp_path_factory.mktemp("kernels")
+    found = []
+    for n, fmu in fmus.items():
+        with zipfile.ZipFile(fmu) as z:
+            found += [Path(z.extract(name, folder / str(n))) for name in z.namelist()
+                      if name.startswith("resources/swimmer/motion/_kernel_") and name.endswith(".so")]
+    assert len(found) == 3
+    return found
+
+
+def test_no_symbol_needs_a_glibc_above_the_floor(binaries, kernels):
+    """The loader, the bridge and the motion kernel the FMU carries (its ``pow`` pinned in ``kernel.c``)."""
     floor = _version(GLIBC_FLOOR)
-    for library in binaries:
+    for library in binaries + kernels:
         needs = glibc_needs(library)
         assert needs, f"{library.name}: objdump shows no GLIBC_ symbol at all"
         above = {symbol: version for symbol, version in needs.items() if _version(version) > floor}
