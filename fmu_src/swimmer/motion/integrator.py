@@ -264,14 +264,13 @@ class Stepper:
 
     def _sample_checked(self, times: np.ndarray, land: bool) -> np.ndarray:
         """``sample`` of times already checked."""
-        if self.advance_seconds is None:
+        saved = self.watchdog
+        if self.advance_seconds is not None:
+            self.watchdog = Watchdog(self.advance_seconds, self.t, times[-1])
+        try:
             out = self._sample(times, times[-1] if land else math.inf, self.BATCH)
-        else:
-            saved, self.watchdog = self.watchdog, Watchdog(self.advance_seconds, self.t, times[-1])
-            try:
-                out = self._sample(times, times[-1] if land else math.inf, self.BATCH)
-            finally:
-                self.watchdog = saved
+        finally:
+            self.watchdog = saved
         self.t, self.y = float(times[-1]), out[-1].copy()
         return out
 
@@ -279,11 +278,13 @@ class Stepper:
         model = self._model
         out = np.empty((len(times), self._size))
         filled = ctypes.c_int(0)
-        model.hook = self._tick  # (only while this stepper steps: not in the conserved quantities, say)
+        # only while this stepper steps (not in the conserved quantities, say); restored, not cleared, since
+        # the contact search samples the interpolant from inside a stepping call
+        saved, model.hook = model.hook, self._tick
         try:
             return self._step_through(model, times, out, filled, t_bound, steps)
         finally:
-            model.hook = None
+            model.hook = saved
 
     def _step_through(self, model, times, out, filled, t_bound: float, steps: int) -> np.ndarray:
         arguments = (self._solver.ptr, model._ptr, len(times), times.ctypes.data, out.ctypes.data, t_bound, steps,
