@@ -19,6 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..tools.output_paths import AtomicFile
+
 HERE = Path(__file__).resolve().parent
 SOURCE = "kernel.c"
 TABLES = "kernel_tables.h"
@@ -86,7 +88,8 @@ def write_tables(folder: Path = HERE) -> None:
     """Write ``kernel_tables.h`` into ``folder`` if it is missing or differs from scipy's tables."""
     path, text = folder / TABLES, tables_text()
     if not path.is_file() or path.read_text() != text:
-        _write_atomically(path, text.encode())
+        with AtomicFile("kernel_build's tables", path) as f:
+            f.write(text)
 
 
 def build(folder: Path = HERE) -> Path:
@@ -131,13 +134,6 @@ def library_path(folder: Path = HERE) -> Path:
         if target.is_file():
             return target
     return build(folder)
-
-
-def _write_atomically(path: Path, data: bytes) -> None:
-    handle, scratch = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
-    with os.fdopen(handle, "wb") as f:
-        f.write(data)
-    os.replace(scratch, path)
 
 
 def main() -> int:
