@@ -40,16 +40,20 @@ def glibc_needs(library: Path) -> dict[str, str]:
     return needs
 
 
-@pytest.fixture(scope="module")
-def binaries(fmus, tmp_path_factory) -> list[Path]:
-    """Every shared library in ``binaries/linux64`` of the session's Swimmer1/2/3.fmu, unpacked."""
-    folder = tmp_path_factory.mktemp("binaries")
+def _unpacked(fmus, folder: Path, wanted) -> list[Path]:
+    """The members of the session's Swimmer1/2/3.fmu whose names ``wanted(name)`` accepts, unpacked under ``folder``."""
     found = []
     for n, fmu in fmus.items():
         with zipfile.ZipFile(fmu) as z:
-            for name in z.namelist():
-                if name.startswith(f"binaries/{PLATFORM}/") and name.endswith(".so"):
-                    found.append(Path(z.extract(name, folder / str(n))))
+            found += [Path(z.extract(name, folder / str(n))) for name in z.namelist() if wanted(name)]
+    return found
+
+
+@pytest.fixture(scope="module")
+def binaries(fmus, tmp_path_factory) -> list[Path]:
+    """Every shared library in ``binaries/linux64`` of the session's Swimmer1/2/3.fmu, unpacked."""
+    found = _unpacked(fmus, tmp_path_factory.mktemp("binaries"),
+                      lambda name: name.startswith(f"binaries/{PLATFORM}/") and name.endswith(".so"))
     assert sorted(p.name for p in found) == sorted(["Swimmer1.so", "Swimmer2.so", "Swimmer3.so"]
                                                    + 3 * ["swimmer_fmu_bridge.so"])
     return found
@@ -58,12 +62,8 @@ def binaries(fmus, tmp_path_factory) -> list[Path]:
 @pytest.fixture(scope="module")
 def kernels(fmus, tmp_path_factory) -> list[Path]:
     """The motion kernel (``resources/swimmer/motion/_kernel_*.so``) of the session's Swimmer1/2/3.fmu, unpacked."""
-    folder = tmp_path_factory.mktemp("kernels")
-    found = []
-    for n, fmu in fmus.items():
-        with zipfile.ZipFile(fmu) as z:
-            found += [Path(z.extract(name, folder / str(n))) for name in z.namelist()
-                      if name.startswith("resources/swimmer/motion/_kernel_") and name.endswith(".so")]
+    found = _unpacked(fmus, tmp_path_factory.mktemp("kernels"),
+                      lambda name: name.startswith("resources/swimmer/motion/_kernel_") and name.endswith(".so"))
     assert len(found) == 3
     return found
 
