@@ -44,7 +44,10 @@ def environment(**extra) -> dict:
 
 
 #: ``sitecustomize`` of ``paused_after``: once the module ``$PAUSE_AFTER`` has been imported (its code
-#: run), it creates the file ``$PAUSED`` and sleeps there, until the signal ends the process
+#: run), it creates the file ``$PAUSED`` and sleeps there, until the signal ends the process. In short
+#: sleeps: a signal that lands after Python's last look for one and before ``time.sleep`` enters the
+#: kernel does not cut that sleep short, and is acted on only when it ends (one long sleep hung 2 of 30
+#: children under load).
 PAUSE_HOOK = """
 import os, sys, time
 
@@ -61,7 +64,9 @@ class _PauseAfter:
             def exec_module(module):
                 run(module)
                 open(os.environ["PAUSED"], "w").close()
-                time.sleep(300)
+                until = time.monotonic() + 300
+                while time.monotonic() < until:  # short sleeps: see below
+                    time.sleep(0.02)
             spec.loader.exec_module = exec_module
         return spec
 

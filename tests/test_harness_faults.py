@@ -240,16 +240,30 @@ def _alive_with(tag: str) -> list[int]:
     return found
 
 
+def _parent_and_command(pid: int) -> tuple[int, bytes] | None:
+    """``(parent pid, command line)`` of ``pid``; ``None`` once it has gone."""
+    try:
+        parent = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        return parent, Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").strip()
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _describe(pids: list[int]) -> str:
+    """``pid (parent p): command line`` of each of ``pids``, for a failure message."""
+    return "; ".join(f"{pid} (parent {seen[0]}): {seen[1].decode(errors='replace')}" if seen else f"{pid} (gone)"
+                     for pid in pids for seen in [_parent_and_command(pid)])
+
+
 def _scenario_processes(tag: str, harness_pid: int) -> list[int]:
-    """The scenario processes among ``_alive_with(tag)``: not the harness, nor its launcher (the
-    child of the harness that forks them, ``harness.launcher``)."""
-    def launcher(pid: int) -> bool:
-        try:
-            parent = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
-            return parent == harness_pid and b"harness.launcher" in Path(f"/proc/{pid}/cmdline").read_bytes()
-        except (OSError, IndexError, ValueError):
-            return False
-    return [pid for pid in _alive_with(tag) if pid != harness_pid and not launcher(pid)]
+    """The scenario processes among ``_alive_with(tag)``: those forked by the harness's launcher
+    (its child running ``harness.launcher``), or started by the harness as ``harness.runner``. Not
+    any other process the harness or a library starts: fmpy's import runs ``ldconfig -p``
+    (``ctypes.util.find_library``), and taking that for a scenario sent the signal mid-import."""
+    seen = {pid: _parent_and_command(pid) for pid in _alive_with(tag)}
+    launchers = {pid for pid, s in seen.items() if s and s[0] == harness_pid and b"harness.launcher" in s[1]}
+    return [pid for pid, s in seen.items()
+            if s and (s[0] in launchers or (s[0] == harness_pid and b"harness.runner" in s[1]))]
 
 
 def _wait_for(condition, seconds: float, what: str):
@@ -304,7 +318,9 @@ def test_an_interrupt_writes_a_partial_report(fmus, tmp_path, name, when):
         assert (first["complete"], first["passed"], first["verdict"]) == (
             False, False, f"incomplete: interrupted by {name}")
         assert second["verdict"] == f"not started: interrupted by {name}"
-    assert children and not _alive_with(tag), "scenario processes outlived the harness"
+    assert children
+    left = _alive_with(tag)
+    assert not left, f"processes outlived the harness: {_describe(left)}"
 
 
 def test_the_summary_gives_each_fmu_its_word(capsys):
