@@ -1,13 +1,16 @@
-"""The C twin of the spectral fluid solver (``swimmer/fluid/bie.c``, for the FMUs that carry no
-Python) against ``swimmer/fluid/bie.py``: the same discretisation, so the same matrix to round-off."""
+"""The C twins of the fluid (``swimmer/fluid/bie.c`` and ``mass_matrix.c``, for the FMUs that carry no
+Python) against ``bie.py``, ``added_mass.py`` and ``mass_matrix.py``: the same discretisation, so the
+same matrices to round-off, and the same choice of resolution."""
 
 import ctypes
 
 import numpy as np
 import pytest
 
-from swimmer.fluid.added_mass import scaled_difference
+from swimmer.fluid.added_mass import added_mass, choose_nodes, scaled_difference
 from swimmer.fluid.bie import added_mass_bie
+from swimmer.fluid.mass_matrix import generalised_parts
+from swimmer.model.defaults import ADDED_MASS_TOL
 from swimmer.motion import kernel_build
 
 LIB = ctypes.CDLL(str(kernel_build.library_path()))
@@ -63,3 +66,66 @@ def test_bad_arguments_are_refused_not_solved(b, l, nodes, upsample):
     status, out = c_bie(b, l, [0.1], nodes, upsample) if nodes >= 8 and upsample >= 1 else (
         LIB.swf_bie(b, l, 2, np.zeros(1).ctypes.data, nodes, upsample, None, None), None)
     assert status == 2
+
+
+LIB.swf_added_mass_workspace.restype = ctypes.c_long
+LIB.swf_added_mass_workspace.argtypes = [ctypes.c_int]
+LIB.swf_added_mass.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
+                               ctypes.c_void_p, ctypes.c_void_p]
+LIB.swf_choose_nodes.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
+                                 ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)]
+LIB.swf_generalised_parts.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_void_p,
+                                      ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+LIB.swf_generalised_parts.restype = None
+
+
+def c_workspace(n_links: int) -> np.ndarray:
+    """A workspace for ``n_links`` links (bound to a name while the C code uses it: a temporary's address dangles)."""
+    return np.full(LIB.swf_added_mass_workspace(n_links), np.nan)
+
+
+@pytest.mark.parametrize("b, l, theta, nodes", CASES)
+def test_the_c_added_mass_at_fixed_nodes_is_added_mass_s(b, l, theta, nodes):
+    theta = np.array(theta, dtype=float)
+    out, work = np.full((3 * theta.size + 3,) * 2, np.nan), c_workspace(theta.size + 1)
+    assert LIB.swf_added_mass(b, l, theta.size + 1, theta.ctypes.data, nodes, work.ctypes.data, out.ctypes.data) == 0
+    python = added_mass(b, l, theta, f"bie:{nodes}")
+    assert np.array_equal(out, out.T)
+    assert scaled_difference(b, out, python) <= 1e-12  # as the raw matrices (above)
+
+
+@pytest.mark.parametrize("b, l, theta", [(0.5, 1.2, []), (0.1, 1.1, [0.3]), (0.01, 1.01, [0.2]), (2.0, 2.1, [0.3]),
+                                         (0.1, 1.1, [1.5]), (0.3, 1.3, [0.4, 0.3]), (0.01, 1.01, [0.5, -0.5])])
+def test_the_c_node_choice_is_choose_nodes_s(b, l, theta):
+    theta = np.array(theta, dtype=float)
+    nodes, estimate, work = ctypes.c_int(0), ctypes.c_double(np.nan), c_workspace(theta.size + 1)
+    status = LIB.swf_choose_nodes(b, l, theta.size + 1, theta.ctypes.data, ADDED_MASS_TOL, work.ctypes.data,
+                                  ctypes.byref(nodes), ctypes.byref(estimate))
+    python_nodes, python_estimate = choose_nodes(b, l, theta)
+    assert (status, nodes.value) == (0, python_nodes)
+    assert abs(estimate.value - python_estimate) <= 1e-12  # a difference of two matrices, each to round-off (above)
+
+
+def test_the_c_node_choice_says_when_no_count_resolves_the_shape():
+    theta = np.array([1.49])  # b = 2, l = 2.1: the links nearly touch (contact at 1.4911 rad)
+    with pytest.raises(ValueError, match="not resolved"):
+        choose_nodes(2.0, 2.1, theta)
+    nodes, estimate, work = ctypes.c_int(0), ctypes.c_double(np.nan), c_workspace(2)
+    assert LIB.swf_choose_nodes(2.0, 2.1, 2, theta.ctypes.data, ADDED_MASS_TOL, work.ctypes.data, ctypes.byref(nodes),
+                                ctypes.byref(estimate)) == 1
+    assert nodes.value == 512 and estimate.value > ADDED_MASS_TOL
+
+
+@pytest.mark.parametrize("b, l, theta", [(0.5, 1.2, []), (0.1, 1.1, [0.3]), (2.0, 2.1, [-0.4]),
+                                         (0.3, 1.3, [0.4, 0.3]), (1.0, 1.5, [0.3, -0.5, 0.2, 0.1])])
+def test_the_c_generalised_parts_are_generalised_parts(b, l, theta):
+    theta = np.array(theta, dtype=float)
+    added = np.ascontiguousarray(added_mass(b, l, theta, "bie:32"))
+    size = theta.size + 3
+    body, fluid = np.full((size, size), np.nan), np.full((size, size), np.nan)
+    LIB.swf_generalised_parts(b, l, theta.size + 1, theta.ctypes.data, added.ctypes.data,
+                              body.ctypes.data, fluid.ctypes.data)
+    python_body, python_fluid = generalised_parts(b, l, theta, added)
+    for c, p in ((body, python_body), (fluid, python_fluid)):
+        # sums of a few products: measured at most 2.2e-16 of the largest entry; the bound is 45 times that
+        assert np.max(np.abs(c - p)) <= 1e-14 * np.max(np.abs(p))

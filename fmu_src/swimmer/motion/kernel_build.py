@@ -3,8 +3,8 @@
 ``python -m swimmer.motion.kernel_build`` (``build.sh`` runs it) writes ``kernel_tables.h`` from the
 coefficients of ``scipy.integrate.DOP853`` (``scipy.integrate._ivp.dop853_coefficients`` and the
 step-size constants of ``scipy.integrate._ivp.rk``, as hexadecimal floats: exact) and compiles
-``kernel.c``, with the C twin of the fluid solver (``swimmer/fluid/bie.c``, for the FMUs that carry
-no Python), with the system's C compiler (``$CC``, default ``cc``) into ``_kernel_<digest>.so``
+``kernel.c``, with the C twins of the fluid solver (``swimmer/fluid/bie.c`` and ``mass_matrix.c``, for
+the FMUs that carry no Python), with the system's C compiler (``$CC``, default ``cc``) into ``_kernel_<digest>.so``
 beside it. ``<digest>`` names the sources and the flags, so a library never outlives the code
 it was built from. ``library_path`` finds the library, building it first where it is missing: in a modified copy
 of the package (the planted-fault tests make those), or after ``kernel.c`` changed.
@@ -25,7 +25,7 @@ from ..tools.output_paths import AtomicFile
 HERE = Path(__file__).resolve().parent
 SOURCE = "kernel.c"
 TABLES = "kernel_tables.h"
-FLUID = Path("..", "fluid", "bie.c")  #: relative to the kernel's folder
+FLUID = (Path("..", "fluid", "bie.c"), Path("..", "fluid", "mass_matrix.c"))  #: relative to the kernel's folder
 #: -O3: the series' loops vectorised (1.2 times faster than -O2 for three links, the same bits: no
 #: reassociation); -ffp-contract=off: no fused multiply-adds, so every compiler and platform rounds as
 #: the source says
@@ -79,10 +79,10 @@ def suffix() -> str:
 
 
 def digest(folder: Path = HERE) -> str:
-    """16 hex digits of SHA-256 over ``kernel.c``, ``kernel_tables.h`` and ``../fluid/bie.c`` from
+    """16 hex digits of SHA-256 over ``kernel.c``, ``kernel_tables.h`` and the ``FLUID`` sources from
     ``folder``, and ``FLAGS``."""
     sha = hashlib.sha256(" ".join(FLAGS).encode() + b"\0")
-    for name in (SOURCE, TABLES, FLUID):
+    for name in (SOURCE, TABLES, *FLUID):
         sha.update(Path(name).as_posix().encode() + b"\0" + (folder / name).read_bytes() + b"\0")
     return sha.hexdigest()[:16]
 
@@ -111,7 +111,7 @@ def build(folder: Path = HERE) -> Path:
     compiler = shlex.split(os.environ.get("CC") or "cc")
     handle, scratch = tempfile.mkstemp(prefix=".kernel-", suffix=suffix(), dir=folder)
     os.close(handle)
-    command = [*compiler, *FLAGS, "-o", scratch, str(folder / SOURCE), str(folder / FLUID), "-lm"]
+    command = [*compiler, *FLAGS, "-o", scratch, str(folder / SOURCE), *(str(folder / f) for f in FLUID), "-lm"]
     try:
         result = subprocess.run(command, capture_output=True, text=True)
     except FileNotFoundError:

@@ -1,0 +1,157 @@
+/* The added mass at an automatically chosen resolution, and the generalised mass matrix's parts, in C.
+ *
+ * The twins of swimmer/fluid/added_mass.py (choose_nodes, the symmetrised matrix at Q nodes) and of
+ * swimmer/fluid/mass_matrix.py (generalised_parts: R^T M_body R and R^T M_added R), for the FMUs that
+ * carry no Python; tests/test_bie_c.py holds them to the Python ones. Nondimensional as there: lengths in
+ * a, masses in rho pi a^2; matrices row-major. Nothing here allocates.
+ */
+#include <math.h>
+
+long swf_bie_workspace(int n_links, int nodes, int upsample);
+int swf_bie(double b, double l, int n_links, const double *theta, int nodes, int upsample, double *work,
+            double *out);
+
+#define SWF_MAX_LINKS 12                  /* swimmer.model.defaults.MAX_LINKS */
+#define SWF_MAX_MODES (3 * SWF_MAX_LINKS)
+#define SWF_UPSAMPLE 4                    /* bie.added_mass_bie's default */
+
+/* added_mass.NODE_LADDER: the node counts tried, coarse to fine */
+static const int LADDER[] = {24, 32, 48, 64, 96, 128, 192, 256, 384, 512};
+#define LADDER_SIZE ((int)(sizeof LADDER / sizeof LADDER[0]))
+
+/* doubles of workspace that swf_added_mass and swf_choose_nodes need for n_links links (the finest rung) */
+long swf_added_mass_workspace(int n_links)
+{
+    return swf_bie_workspace(n_links, LADDER[LADDER_SIZE - 1], SWF_UPSAMPLE);
+}
+
+/* defaults.link_inertia: m = b, J = b (1 + b^2) / 4 */
+static void link_inertia(double b, double *m, double *J)
+{
+    *m = b;
+    *J = b * (1.0 + b * b) / 4.0;
+}
+
+/* The symmetrised added mass (M + M^T) / 2 (3N x 3N) with `nodes` nodes per link (added_mass.added_mass with
+ * the method "bie:nodes"): swf_bie's status */
+int swf_added_mass(double b, double l, int n_links, const double *theta, int nodes, double *work, double *out)
+{
+    int status = swf_bie(b, l, n_links, theta, nodes, SWF_UPSAMPLE, work, out), modes = 3 * n_links;
+    if (status)
+        return status;
+    for (int i = 0; i < modes; i++)
+        for (int j = i + 1; j < modes; j++) {
+            double mean = 0.5 * (out[i * modes + j] + out[j * modes + i]);
+            out[i * modes + j] = out[j * modes + i] = mean;
+        }
+    return 0;
+}
+
+/* added_mass.scaled_difference: max |first - second| / sqrt(s_i s_j), s = |diag(M_body + second)| */
+static double scaled_difference(double b, int modes, const double *first, const double *second)
+{
+    double m, J, s[SWF_MAX_MODES], worst = 0.0;
+    link_inertia(b, &m, &J);
+    for (int i = 0; i < modes; i++)
+        s[i] = fabs((i % 3 == 2 ? J : m) + second[i * modes + i]);
+    for (int i = 0; i < modes; i++)
+        for (int j = 0; j < modes; j++) {
+            double d = fabs(first[i * modes + j] - second[i * modes + j]) / sqrt(s[i] * s[j]);
+            if (d > worst || d != d)
+                worst = d;
+        }
+    return worst;
+}
+
+/* added_mass.choose_nodes: walk up the ladder of node counts until one changes the raw matrix by at most tol
+ * (scaled) from the one before; *nodes is that count, *estimate the change. 0; 1 when even the finest count
+ * does not reach tol (*estimate is then its change); 2 for bad arguments. */
+int swf_choose_nodes(double b, double l, int n_links, const double *theta, double tol, double *work, int *nodes,
+                     double *estimate)
+{
+    double previous[SWF_MAX_MODES * SWF_MAX_MODES], current[SWF_MAX_MODES * SWF_MAX_MODES];
+    int modes = 3 * n_links;
+    if (n_links < 1 || n_links > SWF_MAX_LINKS || !(tol > 0.0))
+        return 2;
+    *estimate = 0.0;
+    *nodes = LADDER[0];
+    if (n_links == 1)  /* one ellipse: the self-operators are exact */
+        return 0;
+    int status = swf_bie(b, l, n_links, theta, LADDER[0], SWF_UPSAMPLE, work, previous);
+    if (status)
+        return status == 1 ? 1 : 2;
+    for (int r = 1; r < LADDER_SIZE; r++) {
+        status = swf_bie(b, l, n_links, theta, LADDER[r], SWF_UPSAMPLE, work, current);
+        if (status)
+            return status == 1 ? 1 : 2;
+        *estimate = scaled_difference(b, modes, previous, current);
+        *nodes = LADDER[r];
+        if (*estimate <= tol)
+            return 0;
+        for (int i = 0; i < modes * modes; i++)
+            previous[i] = current[i];
+    }
+    return 1;
+}
+
+/* mass_matrix.velocity_map: R(Theta) (3N x (n+3)), xi = R zeta, from geometry.centres and centre_jacobian */
+static void velocity_map(int n_links, const double *theta, double l, double *R)
+{
+    int n = n_links - 1, cols = n + 3;
+    double phi[SWF_MAX_LINKS], rx[SWF_MAX_LINKS], ry[SWF_MAX_LINKS];
+    phi[0] = rx[0] = ry[0] = 0.0;
+    for (int j = 1; j < n_links; j++) {
+        phi[j] = phi[j - 1] + theta[j - 1];
+        rx[j] = rx[j - 1] + l * cos(phi[j - 1]) + l * cos(phi[j]);
+        ry[j] = ry[j - 1] + l * sin(phi[j - 1]) + l * sin(phi[j]);
+    }
+    for (int i = 0; i < 3 * n_links * cols; i++)
+        R[i] = 0.0;
+    for (int j = 0; j < n_links; j++) {
+        double *u = R + (3 * j) * cols, *v = u + cols, *w = v + cols;
+        u[0] = 1.0;
+        v[1] = 1.0;
+        u[2] = -ry[j];
+        v[2] = rx[j];
+        w[2] = 1.0;
+        for (int k = 1; k <= j; k++) {  /* d r_j / d theta_k = sum_{i=k..j} w_i e'(phi_i), w_j = l, else 2 l */
+            double dx = 0.0, dy = 0.0;
+            for (int i = k; i <= j; i++) {
+                double weight = i == j ? l : 2.0 * l;
+                dx += weight * -sin(phi[i]);
+                dy += weight * cos(phi[i]);
+            }
+            u[2 + k] = dx;
+            v[2 + k] = dy;
+            w[2 + k] = 1.0;
+        }
+    }
+}
+
+/* mass_matrix.generalised_parts: body = R^T M_body R and fluid = R^T added R, each (n+3) x (n+3), from the
+ * added mass `added` (3N x 3N) at the shape theta */
+void swf_generalised_parts(double b, double l, int n_links, const double *theta, const double *added, double *body,
+                           double *fluid)
+{
+    double R[SWF_MAX_MODES * (SWF_MAX_LINKS + 2)], AR[SWF_MAX_MODES * (SWF_MAX_LINKS + 2)], m, J;
+    int modes = 3 * n_links, cols = n_links + 2;
+    link_inertia(b, &m, &J);
+    velocity_map(n_links, theta, l, R);
+    for (int a = 0; a < modes; a++)
+        for (int j = 0; j < cols; j++) {
+            double sum = 0.0;
+            for (int c = 0; c < modes; c++)
+                sum += added[a * modes + c] * R[c * cols + j];
+            AR[a * cols + j] = sum;
+        }
+    for (int i = 0; i < cols; i++)
+        for (int j = 0; j < cols; j++) {
+            double sb = 0.0, sf = 0.0;
+            for (int a = 0; a < modes; a++) {
+                sb += R[a * cols + i] * (a % 3 == 2 ? J : m) * R[a * cols + j];
+                sf += R[a * cols + i] * AR[a * cols + j];
+            }
+            body[i * cols + j] = sb;
+            fluid[i * cols + j] = sf;
+        }
+}
