@@ -1,6 +1,6 @@
-"""The C twins of the fluid (``swimmer/fluid/bie.c`` and ``mass_matrix.c``, for the FMUs that carry no
-Python) against ``bie.py``, ``added_mass.py`` and ``mass_matrix.py``: the same discretisation, so the
-same matrices to round-off, and the same choice of resolution."""
+"""The C twins of the fluid (``swimmer/fluid/bie.c``, ``mass_matrix.c``, ``surrogate.c``, for the FMUs that
+carry no Python) against ``bie.py``, ``added_mass.py``, ``mass_matrix.py`` and ``surrogate.py``: the same
+discretisation, so the same matrices to round-off, the same choice of resolution and of degree."""
 
 import ctypes
 
@@ -10,8 +10,11 @@ import pytest
 from swimmer.fluid.added_mass import added_mass, choose_nodes, scaled_difference
 from swimmer.fluid.bie import added_mass_bie
 from swimmer.fluid.mass_matrix import generalised_parts
+from swimmer.fluid.surrogate import ChebyshevInertia, _scaled_error
+from swimmer.model.chain import Chain
 from swimmer.model.defaults import ADDED_MASS_TOL
 from swimmer.motion import kernel_build
+from swimmer.tools import chebyshev
 
 LIB = ctypes.CDLL(str(kernel_build.library_path()))
 LIB.swf_bie_workspace.restype = ctypes.c_long
@@ -129,3 +132,48 @@ def test_the_c_generalised_parts_are_generalised_parts(b, l, theta):
     for c, p in ((body, python_body), (fluid, python_fluid)):
         # sums of a few products: measured at most 2.2e-16 of the largest entry; the bound is 45 times that
         assert np.max(np.abs(c - p)) <= 1e-14 * np.max(np.abs(p))
+
+
+LIB.swf_surrogate.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                              ctypes.POINTER(ctypes.POINTER(ctypes.c_double)), ctypes.POINTER(ctypes.c_int),
+                              ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double),
+                              ctypes.POINTER(ctypes.c_int)]
+LIBC = ctypes.CDLL(None)
+LIBC.free.argtypes = [ctypes.c_void_p]
+
+
+def c_surrogate(b: float, l: float, n_links: int, half_width: float, tol: float = ADDED_MASS_TOL):
+    """``(status, coefficients, degree, nodes, error, solves)`` from ``swf_surrogate`` (its array copied, freed)."""
+    coef, degree, nodes = ctypes.POINTER(ctypes.c_double)(), ctypes.c_int(), ctypes.c_int()
+    error, solves = ctypes.c_double(), ctypes.c_int()
+    status = LIB.swf_surrogate(b, l, n_links, half_width, tol, ctypes.byref(coef), ctypes.byref(degree),
+                               ctypes.byref(nodes), ctypes.byref(error), ctypes.byref(solves))
+    values = None
+    if status == 0:
+        size = n_links + 2
+        values = np.ctypeslib.as_array(coef, shape=(degree.value + 1,) * (n_links - 1) + (2, size, size)).copy()
+        LIBC.free(coef)
+    return status, values, degree.value, nodes.value, error.value, solves.value
+
+
+@pytest.mark.parametrize("b, n_links", [(0.1, 2), (0.01, 2), (1.0, 2), (0.01, 3)])
+def test_the_c_surrogate_is_the_python_one(b, n_links, monkeypatch):
+    """The same nodes, degree and solves; the same grid values, so the same series to round-off (the
+    validation shapes differ, so the error estimates do too)."""
+    monkeypatch.setenv("SWIMMER_CACHE", "off")
+    python = ChebyshevInertia(Chain(b=b, l=1.1, n_links=n_links))
+    status, coef, degree, nodes, error, solves = c_surrogate(b, 1.1, n_links, python.half_width)
+    assert status == 0
+    assert (degree, nodes, solves) == (python.degree, python.nodes, python.solves)
+    assert error <= ADDED_MASS_TOL
+    n = n_links - 1
+    x = np.cos(np.pi * np.random.default_rng(3).uniform(0.0, 1.0, (30, n)))
+    ours, theirs = chebyshev.evaluate(coef, x, n), chebyshev.evaluate(python._coef, x, n)
+    # measured 5e-15 .. 4.4e-14 (scaled; the grid values differ by the solver's round-off, above)
+    assert max(_scaled_error(c, p) for c, p in zip(ours, theirs, strict=True)) <= 1e-12
+
+
+def test_the_c_surrogate_refuses_what_it_cannot_build():
+    assert c_surrogate(0.1, 1.1, 1, 0.5)[0] == 5  # one link has no shape
+    assert c_surrogate(0.1, 1.0, 2, 0.5)[0] == 5  # l > 1
+    assert c_surrogate(2.0, 2.1, 2, 1.49)[0] == 1  # a corner nearly touching: not resolved
