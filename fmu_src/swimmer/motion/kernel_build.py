@@ -25,7 +25,8 @@ from ..tools.output_paths import AtomicFile
 HERE = Path(__file__).resolve().parent
 SOURCE = "kernel.c"
 TABLES = "kernel_tables.h"
-FLUID = tuple(Path("..", "fluid", name) for name in ("bie.c", "mass_matrix.c", "surrogate.c"))  #: from the kernel's folder
+#: the fluid's C sources, from the kernel's folder
+FLUID = tuple(Path("..", "fluid", name) for name in ("bie.c", "mass_matrix.c", "surrogate.c"))
 #: -O3: the series' loops vectorised (1.2 times faster than -O2 for three links, the same bits: no
 #: reassociation); -ffp-contract=off: no fused multiply-adds, so every compiler and platform rounds as
 #: the source says
