@@ -31,12 +31,15 @@ def _objdump(*args: str) -> str:
 
 
 def glibc_needs(library: Path) -> dict[str, str]:
-    """``{symbol: "x.y"}``: the GLIBC_ version each undefined symbol of ``library`` needs."""
+    """``{symbol: "x.y"}``: the newest GLIBC_ version each undefined symbol of ``library`` needs (a symbol
+    referenced from several objects can be bound at two versions: the pinned one and the default)."""
     needs = {}
     for line in _objdump("-T", str(library)).splitlines():
         match = re.search(r"\*UND\*.*\(?GLIBC_([0-9.]+)\)?\s+(\S+)$", line)
         if match:
-            needs[match.group(2)] = match.group(1)
+            version, symbol = match.groups()
+            if symbol not in needs or _version(version) > _version(needs[symbol]):
+                needs[symbol] = version
     return needs
 
 
@@ -69,7 +72,8 @@ def kernels(fmus, tmp_path_factory) -> list[Path]:
 
 
 def test_no_symbol_needs_a_glibc_above_the_floor(binaries, kernels):
-    """The loader, the bridge and the motion kernel the FMU carries (its ``pow`` pinned in ``kernel.c``)."""
+    """The loader, the bridge and the motion kernel the FMU carries (``pow`` and ``log`` pinned in each C source
+    of the kernel's library that calls them)."""
     floor = _version(GLIBC_FLOOR)
     for library in binaries + kernels:
         needs = glibc_needs(library)

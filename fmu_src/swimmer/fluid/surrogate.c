@@ -15,6 +15,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* pow and log bound to their old symbol versions, as in bie.c (the library loads on glibc 2.17 and newer) */
+#if defined(__gnu_linux__) && defined(__x86_64__)
+__asm__(".symver pow,pow@GLIBC_2.2.5");
+__asm__(".symver log,log@GLIBC_2.2.5");
+#endif
+
 long swf_added_mass_workspace(int n_links);
 int swf_added_mass(double b, double l, int n_links, const double *theta, int nodes, double *work, double *out);
 int swf_choose_nodes(double b, double l, int n_links, const double *theta, double tol, double *work, int *nodes,
