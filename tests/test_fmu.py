@@ -8,6 +8,7 @@ FMUs share the interpreter's modules, and this test process has the core importe
 import json
 import math
 import os
+import posixpath
 import re
 import shutil
 import subprocess
@@ -20,6 +21,7 @@ import numpy as np
 import pytest
 
 from conftest import compile_c_host, run_python, run_scenario
+from swimmer.motion import kernel_build
 from swimmer.motion.equations import Swimmer
 from swimmer.motion.integrator import Stepper, simulate
 from swimmer_fmu import interface
@@ -126,7 +128,9 @@ def test_fmu_bundles_its_code_and_documentation(fmus, n_links):
             "resources/swimmer/fluid/bie.py", f"binaries/linux64/{name}.so",
             "binaries/linux64/swimmer_fmu_bridge.so", "documentation/reference_result.csv",
             "documentation/reference_energy.png", "documentation/LICENSE.txt"} <= files
-    assert not any("__pycache__" in f or f.endswith(".c") for f in files - {"resources/swimmer/motion/kernel.c"})
+    kernel_sources = {posixpath.normpath(posixpath.join("resources/swimmer/motion", Path(f).as_posix()))
+                      for f in (kernel_build.SOURCE, *kernel_build.FLUID)}  # (compiled when the FMU is staged)
+    assert not any("__pycache__" in f or f.endswith(".c") for f in files - kernel_sources)
     kernel = [f for f in files if f.startswith("resources/swimmer/motion/_kernel_")]
     assert len(kernel) == 1 and "resources/swimmer/motion/kernel_tables.h" in files  # (its sources name it)
     assert f"model={name}\n" in config and f"python={sys.executable}\n" in config
