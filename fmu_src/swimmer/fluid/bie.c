@@ -5,7 +5,7 @@
  * different links integrated on `upsample` times finer nodes against the trigonometric interpolant of
  * the coarse potential (a kernel row's band-limited restriction, by FFT as numpy does it), one dense solve
  * for the 3N rigid modes. It is the fluid of the FMUs that carry
- * no Python (an FMU must solve where the Python core's surrogate is not at hand); tests/test_bie_c.py
+ * no Python (an FMU must solve where the Python core's surrogate is not at hand); tests/test_fluid_c.py
  * holds it to bie.py to round-off. The two differ only in the order of their sums (numpy's FFT
  * is pocketfft, its LU is LAPACK's).
  *

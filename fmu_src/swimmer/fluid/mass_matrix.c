@@ -2,7 +2,7 @@
  *
  * The twins of swimmer/fluid/added_mass.py (choose_nodes, the symmetrised matrix at Q nodes) and of
  * swimmer/fluid/mass_matrix.py (generalised_parts: R^T M_body R and R^T M_added R), for the FMUs that
- * carry no Python; tests/test_bie_c.py holds them to the Python ones. Nondimensional as there: lengths in
+ * carry no Python; tests/test_fluid_c.py holds them to the Python ones. Nondimensional as there: lengths in
  * a, masses in rho pi a^2; matrices row-major. Nothing here allocates.
  */
 #include <math.h>

@@ -3,10 +3,11 @@
 ``python -m swimmer.motion.kernel_build`` (``build.sh`` runs it) writes ``kernel_tables.h`` from the
 coefficients of ``scipy.integrate.DOP853`` (``scipy.integrate._ivp.dop853_coefficients`` and the
 step-size constants of ``scipy.integrate._ivp.rk``, as hexadecimal floats: exact) and compiles
-``kernel.c``, with the C twins of the fluid solver (``swimmer/fluid/bie.c`` and ``mass_matrix.c``, for
-the FMUs that carry no Python), with the system's C compiler (``$CC``, default ``cc``) into ``_kernel_<digest>.so``
-beside it. ``<digest>`` names the sources and the flags, so a library never outlives the code
-it was built from. ``library_path`` finds the library, building it first where it is missing: in a modified copy
+``kernel.c``, with the C twins of the fluid (``FLUID``: ``swimmer/fluid/bie.c``, ``mass_matrix.c``,
+``surrogate.c``, ``geometry.c``, for the FMUs that carry no Python), with the system's C compiler
+(``$CC``, default ``cc``) into ``_kernel_<digest>.so`` beside it. ``<digest>`` names the sources and
+the flags, so a library never outlives the code it was built from. ``library_path`` finds the library,
+building it first where it is missing: in a modified copy
 of the package (the planted-fault tests make those), or after ``kernel.c`` changed.
 """
 
@@ -26,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 SOURCE = "kernel.c"
 TABLES = "kernel_tables.h"
 #: the fluid's C sources, from the kernel's folder
-FLUID = tuple(Path("..", "fluid", name) for name in ("bie.c", "mass_matrix.c", "surrogate.c"))
+FLUID = tuple(Path("..", "fluid", f) for f in ("bie.c", "mass_matrix.c", "surrogate.c", "geometry.c"))
 #: -O3: the series' loops vectorised (1.2 times faster than -O2 for three links, the same bits: no
 #: reassociation); -ffp-contract=off: no fused multiply-adds, so every compiler and platform rounds as
 #: the source says

@@ -1,6 +1,7 @@
-"""The C twins of the fluid (``swimmer/fluid/bie.c``, ``mass_matrix.c``, ``surrogate.c``, for the FMUs that
-carry no Python) against ``bie.py``, ``added_mass.py``, ``mass_matrix.py`` and ``surrogate.py``: the same
-discretisation, so the same matrices to round-off, the same choice of resolution and of degree."""
+"""The C twins of the fluid (``swimmer/fluid/bie.c``, ``mass_matrix.c``, ``surrogate.c``, ``geometry.c``, for
+the FMUs that carry no Python) against ``bie.py``, ``added_mass.py``, ``mass_matrix.py``, ``surrogate.py`` and
+``swimmer.model.geometry``: the same discretisation, so the same matrices to round-off, the same choice of
+resolution and of degree, the same contact-free box."""
 
 import ctypes
 
@@ -10,9 +11,10 @@ import pytest
 from swimmer.fluid.added_mass import added_mass, choose_nodes, scaled_difference
 from swimmer.fluid.bie import added_mass_bie
 from swimmer.fluid.mass_matrix import generalised_parts
-from swimmer.fluid.surrogate import ChebyshevInertia, _scaled_error
+from swimmer.fluid.surrogate import ChebyshevInertia, _scaled_error, contact_free_half_width
 from swimmer.model.chain import Chain
 from swimmer.model.defaults import ADDED_MASS_TOL
+from swimmer.model.geometry import min_clearance
 from swimmer.motion import kernel_build
 from swimmer.tools import chebyshev
 
@@ -177,3 +179,31 @@ def test_the_c_surrogate_refuses_what_it_cannot_build():
     assert c_surrogate(0.1, 1.1, 1, 0.5)[0] == 5  # one link has no shape
     assert c_surrogate(0.1, 1.0, 2, 0.5)[0] == 5  # l > 1
     assert c_surrogate(2.0, 2.1, 2, 1.49)[0] == 1  # a corner nearly touching: not resolved
+
+
+LIB.swf_contact_free_half_width.restype = ctypes.c_double
+LIB.swf_contact_free_half_width.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double]
+LIB.swf_min_clearance.restype = ctypes.c_double
+LIB.swf_min_clearance.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
+                                  ctypes.c_void_p]
+
+
+@pytest.mark.parametrize("b, l, n_hinges", [(0.1, 1.1, 1), (0.01, 1.1, 1), (2.0, 1.1, 1), (2.0, 2.1, 1), (0.5, 3.0, 1),
+                                            (0.1, 1.1, 2), (1.0, 1.1, 2), (0.3, 1.5, 3)])
+def test_the_c_contact_free_box_is_the_python_one_exactly(b, l, n_hinges):
+    """The same bisection on the sign of the same clearance: the same bits (the surrogate's box depends on them)."""
+    assert LIB.swf_contact_free_half_width(b, l, n_hinges, 1e-6) == contact_free_half_width(b, l, n_hinges)
+
+
+def test_the_c_clearance_is_min_clearance_s():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        n = int(rng.integers(1, 4))
+        theta, b, l = rng.uniform(-1.5, 1.5, n), rng.uniform(0.01, 2.0), rng.uniform(1.01, 2.5)
+        i, j = ctypes.c_int(-1), ctypes.c_int(-1)
+        ours = LIB.swf_min_clearance(b, l, n + 1, theta.ctypes.data, ctypes.byref(i), ctypes.byref(j))
+        theirs, pair = min_clearance(b, l, theta)
+        assert (i.value, j.value) == pair
+        # measured at most 1.3e-14 (relative, or absolute below 1): sums of a few products
+        assert abs(ours - theirs) <= 1e-13 * max(1.0, abs(theirs))
+    assert LIB.swf_min_clearance(0.1, 1.1, 1, None, None, None) == np.inf

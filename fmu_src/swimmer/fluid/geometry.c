@@ -1,0 +1,130 @@
+/* Contact between the links, in C: the twin of swimmer.model.geometry's clearance and of the surrogate's
+ * contact-free box (swimmer.fluid.surrogate.contact_free_half_width), for the FMUs that carry no Python.
+ *
+ * Two congruent ellipses overlap exactly when the boundary of one enters the other, so the signed clearance
+ * of links i and j is the minimum over t of f_j(x_i(t)), f_j = (x'/a)^2 + (y'/b)^2 - 1 in link j's frame: a
+ * trigonometric polynomial of degree 2 in t, minimised by sampling and Newton's method as geometry._trig_min
+ * does. Positive when apart, zero at contact. Nondimensional (a = 1).
+ */
+#include <math.h>
+#include <stddef.h>
+
+#define SWF_PI 3.14159265358979323846
+#define SWF_A 1.0
+#define SWF_MAX_LINKS 12
+#define TRIG_SAMPLES 48   /* geometry._SAMPLES */
+
+/* geometry._trig_min: the minimum over t of c0 + c1 cos t + s1 sin t + c2 cos 2t + s2 sin 2t */
+static double trig_min(const double *c)
+{
+    double best = INFINITY, t0 = 0.0;
+    for (int k = 0; k < TRIG_SAMPLES; k++) {
+        double t = 2.0 * SWF_PI * k / TRIG_SAMPLES;
+        double f = c[0] + c[1] * cos(t) + c[2] * sin(t) + c[3] * cos(2 * t) + c[4] * sin(2 * t);
+        if (f < best) {
+            best = f;
+            t0 = t;
+        }
+    }
+    for (int i = 0; i < 30; i++) {
+        double d1 = -c[1] * sin(t0) + c[2] * cos(t0) - 2 * c[3] * sin(2 * t0) + 2 * c[4] * cos(2 * t0);
+        double d2 = -c[1] * cos(t0) - c[2] * sin(t0) - 4 * c[3] * cos(2 * t0) - 4 * c[4] * sin(2 * t0);
+        if (d2 <= 0.0)
+            break;
+        double step = d1 / d2;
+        t0 -= step;
+        if (fabs(step) < 1e-14)
+            break;
+    }
+    double f = c[0] + c[1] * cos(t0) + c[2] * sin(t0) + c[3] * cos(2 * t0) + c[4] * sin(2 * t0);
+    return f < best ? f : best;
+}
+
+/* geometry.pair_clearance of link i (centre ci, axis angle ai) against link j (cj, aj) */
+static double pair_clearance(double b, const double *ci, double ai, const double *cj, double aj)
+{
+    double dx = ci[0] - cj[0], dy = ci[1] - cj[1], cj_ = cos(-aj), sj_ = sin(-aj);
+    double p[2] = {cj_ * dx - sj_ * dy, sj_ * dx + cj_ * dy};  /* i's centre in j's frame */
+    double angle = ai - aj, c = cos(angle), s = sin(angle);
+    double u[2] = {c * SWF_A, s * SWF_A}, w[2] = {-s * b, c * b}, scale[2] = {1.0 / (SWF_A * SWF_A), 1.0 / (b * b)};
+    double coef[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
+    for (int k = 0; k < 2; k++) {
+        coef[0] += scale[k] * (p[k] * p[k] + 0.5 * u[k] * u[k] + 0.5 * w[k] * w[k]);
+        coef[1] += scale[k] * 2.0 * p[k] * u[k];
+        coef[2] += scale[k] * 2.0 * p[k] * w[k];
+        coef[3] += scale[k] * 0.5 * (u[k] * u[k] - w[k] * w[k]);
+        coef[4] += scale[k] * u[k] * w[k];
+    }
+    coef[0] -= 1.0;
+    return trig_min(coef);
+}
+
+/* geometry.min_clearance: the smallest pair_clearance of the chain (n_links links, shape theta); +inf for one
+ * link. *pair_i, *pair_j (when not NULL) name the pair. */
+double swf_min_clearance(double b, double l, int n_links, const double *theta, int *pair_i, int *pair_j)
+{
+    double phi[SWF_MAX_LINKS], r[SWF_MAX_LINKS][2], best = INFINITY;
+    int bi = 0, bj = 0;
+    phi[0] = r[0][0] = r[0][1] = 0.0;
+    for (int j = 1; j < n_links; j++) {
+        phi[j] = phi[j - 1] + theta[j - 1];
+        r[j][0] = r[j - 1][0] + l * cos(phi[j - 1]) + l * cos(phi[j]);
+        r[j][1] = r[j - 1][1] + l * sin(phi[j - 1]) + l * sin(phi[j]);
+    }
+    for (int i = 0; i < n_links; i++)
+        for (int j = i + 1; j < n_links; j++) {
+            double value = pair_clearance(b, r[i], phi[i], r[j], phi[j]);
+            if (value < best) {
+                best = value;
+                bi = i;
+                bj = j;
+            }
+        }
+    if (pair_i)
+        *pair_i = bi;
+    if (pair_j)
+        *pair_j = bj;
+    return best;
+}
+
+/* surrogate.contact_free_half_width: the largest s (rad) such that no shape on the boundary of [-s, s]^n (9
+ * points per edge, the corners among them) has touching links; pi when even pi is free; by bisection to xtol. */
+double swf_contact_free_half_width(double b, double l, int n_hinges, double xtol)
+{
+    if (n_hinges == 0)
+        return SWF_PI;
+    long points = 1;
+    for (int i = 0; i < n_hinges; i++)
+        points *= 9;
+    double lo = 0.0, hi = SWF_PI, s = SWF_PI;
+    for (int first = 1;; first = 0) {
+        int free = 1;
+        for (long index = 0; index < points && free; index++) {
+            double theta[SWF_MAX_LINKS];
+            int edge = 0;
+            long rest = index;
+            for (int i = n_hinges - 1; i >= 0; i--) {
+                int k = (int)(rest % 9);
+                rest /= 9;
+                theta[i] = -1.0 + 0.25 * k;  /* numpy.linspace(-1, 1, 9) */
+                edge |= k == 0 || k == 8;
+            }
+            if (!edge)
+                continue;
+            for (int i = 0; i < n_hinges; i++)
+                theta[i] *= s;
+            free = swf_min_clearance(b, l, n_hinges + 1, theta, NULL, NULL) > 0.0;
+        }
+        if (first) {
+            if (free)
+                return SWF_PI;
+        } else if (free) {
+            lo = s;
+        } else {
+            hi = s;
+        }
+        if (hi - lo <= xtol)
+            return lo;
+        s = 0.5 * (lo + hi);
+    }
+}
