@@ -11,11 +11,14 @@ import pytest
 from swimmer.fluid.added_mass import added_mass, choose_nodes, scaled_difference
 from swimmer.fluid.bie import added_mass_bie
 from swimmer.fluid.mass_matrix import generalised_parts
-from swimmer.fluid.surrogate import ChebyshevInertia, _scaled_error, contact_free_half_width
+from swimmer.fluid.surrogate import ChebyshevInertia, HybridInertia, _scaled_error, contact_free_half_width
 from swimmer.model.chain import Chain
 from swimmer.model.defaults import ADDED_MASS_TOL
-from swimmer.model.geometry import min_clearance
+from swimmer.model.geometry import body_length, min_clearance
 from swimmer.motion import kernel_build
+from swimmer.motion.equations import Swimmer
+from swimmer.motion.integrator import simulate
+from swimmer.motion.kernel import _packed_series, library
 from swimmer.tools import chebyshev
 
 LIB = ctypes.CDLL(str(kernel_build.library_path()))
@@ -207,3 +210,59 @@ def test_the_c_clearance_is_min_clearance_s():
         # measured at most 1.3e-14 (relative, or absolute below 1): sums of a few products
         assert abs(ours - theirs) <= 1e-13 * max(1.0, abs(theirs))
     assert LIB.swf_min_clearance(0.1, 1.1, 1, None, None, None) == np.inf
+
+
+LIB.swf_kernel_series_sizes.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(ctypes.c_long),
+                                        ctypes.POINTER(ctypes.c_long)]
+LIB.swf_kernel_series_sizes.restype = None
+LIB.swf_kernel_series.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
+                                  ctypes.c_void_p]
+
+
+def c_kernel_series(n_links: int, degree: int, half_width: float, coef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``swf_kernel_series``: the kernel's ``(rhs, parts)`` series from surrogate coefficients."""
+    rhs_length, parts_length = ctypes.c_long(), ctypes.c_long()
+    LIB.swf_kernel_series_sizes(n_links, degree, ctypes.byref(rhs_length), ctypes.byref(parts_length))
+    rhs, parts = np.full(rhs_length.value, np.nan), np.full(parts_length.value, np.nan)
+    coef = np.ascontiguousarray(coef)
+    assert LIB.swf_kernel_series(n_links, degree, half_width, coef.ctypes.data, rhs.ctypes.data, parts.ctypes.data) == 0
+    return rhs, parts
+
+
+@pytest.mark.parametrize("b, n_links", [(0.1, 2), (0.01, 3)])
+def test_the_c_kernel_series_is_the_python_packing_bit_for_bit(b, n_links, monkeypatch):
+    """From the same coefficients: the derivative series (numpy's chebder, in its order of operations) and the
+    packed upper triangles that ``kernel._packed_series`` makes."""
+    monkeypatch.setenv("SWIMMER_CACHE", "off")
+    python = ChebyshevInertia(Chain(b=b, l=1.1, n_links=n_links))
+    rhs, parts = c_kernel_series(n_links, python.degree, python.half_width, python._coef)
+    python_rhs, python_parts = _packed_series(python.series(), n_links - 1)
+    assert np.array_equal(rhs, python_rhs.ravel()) and np.array_equal(parts, python_parts.ravel())
+
+
+@pytest.mark.parametrize("b, k", [(0.1, [0.35]), (1.0, [0.35]),
+                                  pytest.param(0.1, [0.35, 0.35], marks=pytest.mark.slow)])
+def test_the_kernel_on_the_c_fluid_runs_the_python_fluid_s_paper_run(b, k, monkeypatch):
+    """The paper's run (theta1 = 0.1, T = 80) stepped by the kernel with the surrogate built in C, against the
+    same run with the Python-built one: the native FMUs' target (1e-9 relative to the Python FMUs). Measured
+    6.3e-13 (two links, b = 0.1), 4.9e-12 (b = 1), 3.4e-11 (three links) of each state column's largest value,
+    with the same right-hand-side count and energy drift."""
+    monkeypatch.setenv("SWIMMER_CACHE", "off")
+    n_links = len(k) + 1
+    theta = [0.1] + [0.0] * (n_links - 2)
+    python = Swimmer(b=b, k=k)
+    reference = simulate(python, python.state(theta=theta), t_end=80.0)
+    ours = Swimmer(b=b, k=k)
+    box = ours.model.surrogate if isinstance(ours.model, HybridInertia) else ours.model
+    status, coef, degree, *_ = c_surrogate(b, 1.1, n_links, box.half_width)
+    assert status == 0
+    rhs, parts = c_kernel_series(n_links, degree, box.half_width, coef)
+    kernel = ours.kernel  # (swk_model_set_series copies the series)
+    assert library().swk_model_set_series(kernel._ptr, degree, box.half_width, box.half_width, rhs.ctypes.data,
+                                          parts.ctypes.data) == 0
+    run = simulate(ours, ours.state(theta=theta), t_end=80.0)
+    assert run.nfev == reference.nfev
+    scale = np.max(np.abs(reference.y), axis=0)
+    assert np.max(np.abs(run.y - reference.y) / scale) <= 1e-9
+    length = body_length(n_links, 1.1)
+    assert run.drift(length)["E"] <= 2.0 * reference.drift(length)["E"]

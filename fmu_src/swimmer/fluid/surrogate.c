@@ -9,7 +9,10 @@
  * sequence (arcsine-distributed per angle, as the Python ones), not numpy's random numbers, so the two can
  * settle on different degrees where an error lands close to tol; both are then within tol of the solves.
  *
- * Nondimensional as bie.c. The caller checks that the box is contact-free (geometry.contact_free_half_width).
+ * swf_kernel_series then makes of the coefficients what the motion kernel steps with (swk_model_set_series):
+ * the derivative series and the packed triangles, as ChebyshevInertia._prepare and kernel._packed_series do.
+ *
+ * Nondimensional as bie.c. The caller checks that the box is contact-free (swf_contact_free_half_width).
  */
 #include <math.h>
 #include <stdlib.h>
@@ -306,4 +309,78 @@ done:
     free(exact);
     free(predicted);
     return status;
+}
+
+/* The number of doubles of swf_kernel_series's two outputs, for n_links links at `degree` */
+void swf_kernel_series_sizes(int n_links, int degree, long *rhs_length, long *parts_length)
+{
+    int n = n_links - 1, dim = n_links + 2, packed = dim * (dim + 1) / 2;
+    long blocks = power(degree + 1, n);
+    *rhs_length = blocks * (1 + n) * packed;
+    *parts_length = blocks * 2L * packed;
+}
+
+/* What swk_model_set_series takes, from swf_surrogate's coefficients (ChebyshevInertia._prepare with
+ * kernel._packed_series): per grid block, the upper triangles (row by row) of M = body + fluid and of
+ * dM/dtheta_1..n (the derivative series of M along each axis, numpy's chebder, divided by half_width and
+ * padded with a zero to the full degree) into rhs, and of body and fluid into parts. 0, or
+ * SWF_SURROGATE_MEMORY. */
+int swf_kernel_series(int n_links, int degree, double half_width, const double *coef, double *rhs, double *parts)
+{
+    int n = n_links - 1, dim = n_links + 2, length = degree + 1, packed = dim * (dim + 1) / 2;
+    long blocks = power(length, n), square = (long)dim * dim;
+    double *total = malloc(sizeof(double) * blocks * square), *line = malloc(sizeof(double) * length);
+    double *derivative = malloc(sizeof(double) * blocks * square);
+    if (!total || !line || !derivative) {
+        free(total);
+        free(line);
+        free(derivative);
+        return SWF_SURROGATE_MEMORY;
+    }
+    for (long k = 0; k < blocks; k++) {
+        const double *c = coef + k * 2 * square;
+        int at = 0;
+        for (long e = 0; e < square; e++)
+            total[k * square + e] = c[e] + c[square + e];
+        for (int i = 0; i < dim; i++)
+            for (int j = i; j < dim; j++, at++) {
+                rhs[k * (1 + n) * packed + at] = total[k * square + i * dim + j];
+                parts[k * 2 * packed + at] = c[i * dim + j];
+                parts[k * 2 * packed + packed + at] = c[square + i * dim + j];
+            }
+    }
+    for (int axis = 0; axis < n; axis++) {
+        long stride = power(length, n - 1 - axis);  /* blocks between neighbours along this axis */
+        for (long start = 0; start < blocks; start++) {
+            if ((start / stride) % length)
+                continue;
+            for (long e = 0; e < square; e++) {
+                for (int m = 0; m < length; m++)
+                    line[m] = total[(start + m * stride) * square + e];
+                /* numpy.polynomial.chebyshev.chebder, in its order of operations */
+                double out[MAX_DEGREE + 1];
+                for (int j = degree; j > 2; j--) {
+                    out[j - 1] = (2 * j) * line[j];
+                    line[j - 2] += (j * line[j]) / (j - 2);
+                }
+                if (degree > 1)
+                    out[1] = 4 * line[2];
+                if (degree > 0)
+                    out[0] = line[1];
+                out[degree] = 0.0;
+                for (int m = 0; m < length; m++)
+                    derivative[(start + m * stride) * square + e] = out[m] / half_width;
+            }
+        }
+        for (long k = 0; k < blocks; k++) {
+            int at = 0;
+            for (int i = 0; i < dim; i++)
+                for (int j = i; j < dim; j++, at++)
+                    rhs[k * (1 + n) * packed + (1 + axis) * packed + at] = derivative[k * square + i * dim + j];
+        }
+    }
+    free(total);
+    free(line);
+    free(derivative);
+    return 0;
 }
