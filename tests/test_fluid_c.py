@@ -11,10 +11,16 @@ import pytest
 from swimmer.fluid.added_mass import added_mass, choose_nodes, scaled_difference
 from swimmer.fluid.bie import added_mass_bie
 from swimmer.fluid.mass_matrix import generalised_parts
-from swimmer.fluid.surrogate import ChebyshevInertia, HybridInertia, _scaled_error, contact_free_half_width
+from swimmer.fluid.surrogate import (
+    ChebyshevInertia,
+    DirectInertia,
+    HybridInertia,
+    _scaled_error,
+    contact_free_half_width,
+)
 from swimmer.model.chain import Chain
 from swimmer.model.defaults import ADDED_MASS_TOL
-from swimmer.model.geometry import body_length, min_clearance
+from swimmer.model.geometry import ContactError, body_length, min_clearance
 from swimmer.motion import kernel_build
 from swimmer.motion.equations import Swimmer
 from swimmer.motion.integrator import simulate
@@ -266,3 +272,47 @@ def test_the_kernel_on_the_c_fluid_runs_the_python_fluid_s_paper_run(b, k, monke
     assert np.max(np.abs(run.y - reference.y) / scale) <= 1e-9
     length = body_length(n_links, 1.1)
     assert run.drift(length)["E"] <= 2.0 * reference.drift(length)["E"]
+
+
+LIB.swf_direct_mass.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
+                                ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+
+
+def c_direct(b: float, l: float, theta, h: float = 1e-3):
+    """``(status, body, fluid, d_matrix)`` from ``swf_direct_mass`` at the default tolerance."""
+    theta = np.ascontiguousarray(theta, dtype=float)
+    n, size = theta.size, theta.size + 3
+    work = c_workspace(n + 1)
+    body, fluid, d = np.full((size, size), np.nan), np.full((size, size), np.nan), np.full((n, size, size), np.nan)
+    status = LIB.swf_direct_mass(b, l, n + 1, theta.ctypes.data, ADDED_MASS_TOL, h, work.ctypes.data, body.ctypes.data,
+                                 fluid.ctypes.data, d.ctypes.data)
+    return status, body, fluid, d
+
+
+@pytest.mark.parametrize("b, l, theta", [(0.1, 1.1, [0.3]), (2.0, 2.1, [1.2]), (0.3, 1.3, [0.4, 0.3]),
+                                         (0.01, 1.01, [0.5, -0.5]), (1.0, 1.5, [0.3, -0.5, 0.2])])
+def test_the_c_direct_model_is_direct_inertia_s(b, l, theta):
+    """The model outside the surrogate's box. Measured (scaled by sqrt(M_ii M_jj)): body parts 9e-17, fluid
+    parts 2e-14, dM/dtheta 1.4e-11 (b = 0.01; the differences divide the solves' round-off, 2.4e-14, by
+    12 h / 18 = 6.7e-4: 3.6e-11 at most), the bound for dM 1e-10, DirectInertia's own accuracy."""
+    status, body, fluid, d = c_direct(b, l, theta)
+    assert status == 0
+    python = DirectInertia(Chain(b=b, l=l, n_links=len(theta) + 1)).evaluate(np.array(theta, dtype=float))
+    diagonal = np.diag(python.body + python.fluid)
+    scale = np.sqrt(np.outer(diagonal, diagonal))
+    assert np.max(np.abs(body - python.body) / scale) <= 1e-14
+    assert np.max(np.abs(fluid - python.fluid) / scale) <= 1e-12  # as the added mass (above)
+    assert np.max(np.abs(d - python.d_matrix) / scale) <= 1e-10
+
+
+def test_the_c_direct_model_refuses_contact_and_unresolved_shapes():
+    """As DirectInertia: ContactError (3) where the links touch, at the shape or at a differencing shape (the
+    first tried is theta + 2 h), ValueError "not resolved" (1) where the gap is too narrow to resolve."""
+    chain = Chain(b=2.0, l=2.1, n_links=2)  # the links touch at 1.4911 rad
+    for theta, h, status, error in [([1.5], 1e-3, 3, ContactError), ([1.47], 0.02, 3, ContactError),
+                                    ([1.4905], 1e-3, 1, ValueError)]:
+        assert c_direct(2.0, 2.1, theta, h)[0] == status
+        with pytest.raises(error):
+            DirectInertia(chain, h=h).evaluate(np.array(theta))
+    assert c_direct(2.0, 2.1, [1.47], 1e-3)[0] == 0
+    assert c_direct(0.1, 1.1, [np.nan])[0] == 2

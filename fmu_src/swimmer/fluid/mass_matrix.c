@@ -1,11 +1,14 @@
-/* The added mass at an automatically chosen resolution, and the generalised mass matrix's parts, in C.
+/* The added mass at an automatically chosen resolution, the generalised mass matrix's parts, and the direct
+ * model of M(Theta), in C.
  *
- * The twins of swimmer/fluid/added_mass.py (choose_nodes, the symmetrised matrix at Q nodes) and of
- * swimmer/fluid/mass_matrix.py (generalised_parts: R^T M_body R and R^T M_added R), for the FMUs that
- * carry no Python; tests/test_fluid_c.py holds them to the Python ones. Nondimensional as there: lengths in
- * a, masses in rho pi a^2; matrices row-major. Nothing here allocates.
+ * The twins of swimmer/fluid/added_mass.py (choose_nodes, the symmetrised matrix at Q nodes), of
+ * swimmer/fluid/mass_matrix.py (generalised_parts: R^T M_body R and R^T M_added R; dR) and of
+ * swimmer.fluid.surrogate.DirectInertia (solves with fourth-order differences: the model outside the
+ * surrogate's box), for the FMUs that carry no Python; tests/test_fluid_c.py holds them to the Python ones.
+ * Nondimensional as there: lengths in a, masses in rho pi a^2; matrices row-major. Nothing here allocates.
  */
 #include <math.h>
+#include <stddef.h>
 
 long swf_bie_workspace(int n_links, int nodes, int upsample);
 int swf_bie(double b, double l, int n_links, const double *theta, int nodes, int upsample, double *work,
@@ -154,4 +157,122 @@ void swf_generalised_parts(double b, double l, int n_links, const double *theta,
             body[i * cols + j] = sb;
             fluid[i * cols + j] = sf;
         }
+}
+
+double swf_min_clearance(double b, double l, int n_links, const double *theta, int *pair_i, int *pair_j);
+
+/* mass_matrix.velocity_map_derivatives: dR/dtheta_m (n of them, each 3N x (n+3)), from geometry.centre_jacobian
+ * and centre_hessian */
+static void velocity_map_derivatives(int n_links, const double *theta, double l, double *dR)
+{
+    int n = n_links - 1, cols = n + 3;
+    long block = 3L * n_links * cols;
+    double phi[SWF_MAX_LINKS];
+    phi[0] = 0.0;
+    for (int j = 1; j < n_links; j++)
+        phi[j] = phi[j - 1] + theta[j - 1];
+    for (long i = 0; i < n * block; i++)
+        dR[i] = 0.0;
+    for (int j = 1; j < n_links; j++)
+        for (int m = 1; m <= j; m++) {
+            double *d = dR + (m - 1) * block;
+            double jx = 0.0, jy = 0.0;  /* d r_j / d theta_m */
+            for (int i = m; i <= j; i++) {
+                double weight = i == j ? l : 2.0 * l;
+                jx += weight * -sin(phi[i]);
+                jy += weight * cos(phi[i]);
+            }
+            d[(3 * j) * cols + 2] = -jy;
+            d[(3 * j + 1) * cols + 2] = jx;
+            for (int k = 1; k <= j; k++) {  /* d^2 r_j / d theta_k d theta_m = sum_{i >= max(k, m)} w_i (-e(phi_i)) */
+                double hx = 0.0, hy = 0.0;
+                for (int i = k > m ? k : m; i <= j; i++) {
+                    double weight = i == j ? l : 2.0 * l;
+                    hx += weight * -cos(phi[i]);
+                    hy += weight * -sin(phi[i]);
+                }
+                d[(3 * j) * cols + 2 + k] = hx;
+                d[(3 * j + 1) * cols + 2 + k] = hy;
+            }
+        }
+}
+
+/* The added mass at the automatic resolution (added_mass.added_mass with "bie" and tol): 0; 1 unresolved;
+ * 3 when two links touch or overlap at theta (geometry.check_configuration) */
+static int added_mass_auto(double b, double l, int n_links, const double *theta, double tol, double *work,
+                           double *out)
+{
+    int nodes;
+    double estimate;
+    if (n_links > 1 && swf_min_clearance(b, l, n_links, theta, NULL, NULL) <= 0.0)
+        return 3;
+    int status = swf_choose_nodes(b, l, n_links, theta, tol, work, &nodes, &estimate);
+    return status ? status : swf_added_mass(b, l, n_links, theta, nodes, work, out);
+}
+
+/* surrogate.DirectInertia.evaluate: body and fluid parts of M(Theta) ((n+3)^2 each) and dM/dtheta_m (n of
+ * them) at theta from automatic-resolution solves, dM_added by fourth-order central differences of step h
+ * (rad): dM_m = dR_m^T Mt R + R^T Mt dR_m + R^T dM_added_m R, Mt = M_body + M_added (generalised_mass).
+ * 0; 1 when a solve is not resolved to tol; 3 when links touch at theta or at a differencing shape;
+ * 2 for bad arguments. */
+int swf_direct_mass(double b, double l, int n_links, const double *theta, double tol, double h, double *work,
+                    double *body, double *fluid, double *d_matrix)
+{
+    int n = n_links - 1, modes = 3 * n_links, cols = n + 3;
+    static const double steps[4] = {2.0, 1.0, -1.0, -2.0}, weights[4] = {-1.0, 8.0, -8.0, 1.0};
+    double added[SWF_MAX_MODES * SWF_MAX_MODES], shifted[SWF_MAX_MODES * SWF_MAX_MODES];
+    double d_added[SWF_MAX_MODES * SWF_MAX_MODES], R[SWF_MAX_MODES * (SWF_MAX_LINKS + 2)];
+    double TR[SWF_MAX_MODES * (SWF_MAX_LINKS + 2)], dR[(SWF_MAX_LINKS - 1) * SWF_MAX_MODES * (SWF_MAX_LINKS + 2)];
+    double m_link, J;
+    if (n_links < 1 || n_links > SWF_MAX_LINKS || !(tol > 0.0) || !(h > 0.0))
+        return 2;
+    for (int i = 0; i < n; i++)
+        if (!isfinite(theta[i]))
+            return 2;
+    int status = added_mass_auto(b, l, n_links, theta, tol, work, added);
+    if (status)
+        return status;
+    swf_generalised_parts(b, l, n_links, theta, added, body, fluid);
+    link_inertia(b, &m_link, &J);
+    velocity_map(n_links, theta, l, R);
+    velocity_map_derivatives(n_links, theta, l, dR);
+    for (int a = 0; a < modes; a++)  /* TR = Mt R */
+        for (int j = 0; j < cols; j++) {
+            double sum = 0.0;
+            for (int c = 0; c < modes; c++)
+                sum += (added[a * modes + c] + (a == c ? (a % 3 == 2 ? J : m_link) : 0.0)) * R[c * cols + j];
+            TR[a * cols + j] = sum;
+        }
+    for (int m = 0; m < n; m++) {
+        double stepped[SWF_MAX_LINKS];
+        for (int e = 0; e < modes * modes; e++)
+            d_added[e] = 0.0;
+        for (int s = 0; s < 4; s++) {  /* (-f(2h) + 8 f(h) - 8 f(-h) + f(-2h)) / 12 h */
+            for (int i = 0; i < n; i++)
+                stepped[i] = theta[i] + (i == m ? steps[s] * h : 0.0);
+            status = added_mass_auto(b, l, n_links, stepped, tol, work, shifted);
+            if (status)
+                return status;
+            for (int e = 0; e < modes * modes; e++)
+                d_added[e] += weights[s] * shifted[e];
+        }
+        for (int e = 0; e < modes * modes; e++)
+            d_added[e] /= 12.0 * h;
+        const double *dRm = dR + (long)m * modes * cols;
+        double *out = d_matrix + (long)m * cols * cols;
+        for (int i = 0; i < cols; i++)
+            for (int j = 0; j < cols; j++) {
+                double half_ij = 0.0, half_ji = 0.0, fluid_part = 0.0;
+                for (int a = 0; a < modes; a++) {
+                    half_ij += dRm[a * cols + i] * TR[a * cols + j];
+                    half_ji += dRm[a * cols + j] * TR[a * cols + i];
+                    double inner = 0.0;
+                    for (int c = 0; c < modes; c++)
+                        inner += d_added[a * modes + c] * R[c * cols + j];
+                    fluid_part += R[a * cols + i] * inner;
+                }
+                out[i * cols + j] = half_ij + half_ji + fluid_part;
+            }
+    }
+    return 0;
 }
