@@ -24,7 +24,7 @@ from swimmer.model.geometry import ContactError, body_length, min_clearance
 from swimmer.motion import kernel_build
 from swimmer.motion.equations import Swimmer
 from swimmer.motion.integrator import simulate
-from swimmer.motion.kernel import _packed_series, library
+from swimmer.motion.kernel import _MASS_FN, _packed_series, library
 from swimmer.tools import chebyshev
 
 LIB = ctypes.CDLL(str(kernel_build.library_path()))
@@ -316,3 +316,34 @@ def test_the_c_direct_model_refuses_contact_and_unresolved_shapes():
             DirectInertia(chain, h=h).evaluate(np.array(theta))
     assert c_direct(2.0, 2.1, [1.47], 1e-3)[0] == 0
     assert c_direct(0.1, 1.1, [np.nan])[0] == 2
+
+
+LIB.swf_direct_model_new.restype = ctypes.c_void_p
+LIB.swf_direct_model_new.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double, ctypes.c_double]
+LIB.swf_direct_model_free.argtypes = [ctypes.c_void_p]
+LIB.swf_direct_model_free.restype = None
+LIB.swf_direct_model_status.argtypes = [ctypes.c_void_p]
+
+
+@pytest.mark.slow
+def test_the_kernel_steps_on_the_c_direct_model_as_on_the_python_one():
+    """A bent start (theta1 = 0.6, T = 0.5) with direct solves everywhere: the kernel's mass callback is
+    ``swf_direct_model_mass`` (its context the C model) instead of ``DirectInertia`` through Python. Measured:
+    6.1e-11 of each state column's largest value (the step sequences differ: 101 right-hand sides against 86,
+    the error estimates seeing dM's 1e-11 differences), 1.6 times faster."""
+    b, k, theta = 0.1, [0.35], [0.6]
+    python = Swimmer(b=b, k=k, surrogate=False)
+    assert isinstance(python.model, DirectInertia)
+    reference = simulate(python, python.state(theta=theta), t_end=0.5, dt_out=0.1)
+    ours = Swimmer(b=b, k=k, surrogate=False)
+    model = LIB.swf_direct_model_new(b, 1.1, 2, ADDED_MASS_TOL, 1e-3)
+    assert model
+    try:
+        mass = _MASS_FN(ctypes.cast(LIB.swf_direct_model_mass, ctypes.c_void_p).value)
+        library().swk_model_set_mass_callback(ours.kernel._ptr, mass, model)
+        run = simulate(ours, ours.state(theta=theta), t_end=0.5, dt_out=0.1)
+        assert LIB.swf_direct_model_status(model) == 0
+    finally:
+        library().swk_model_set_mass_callback(ours.kernel._ptr, ours.kernel._mass, None)
+        LIB.swf_direct_model_free(model)
+    assert np.max(np.abs(run.y - reference.y) / np.max(np.abs(reference.y), axis=0)) <= 1e-9

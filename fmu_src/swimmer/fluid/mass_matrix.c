@@ -5,10 +5,12 @@
  * swimmer/fluid/mass_matrix.py (generalised_parts: R^T M_body R and R^T M_added R; dR) and of
  * swimmer.fluid.surrogate.DirectInertia (solves with fourth-order differences: the model outside the
  * surrogate's box), for the FMUs that carry no Python; tests/test_fluid_c.py holds them to the Python ones.
- * Nondimensional as there: lengths in a, masses in rho pi a^2; matrices row-major. Nothing here allocates.
+ * Nondimensional as there: lengths in a, masses in rho pi a^2; matrices row-major. Nothing here allocates but
+ * swf_direct_model_new (the direct model as the motion kernel's mass callback: its context, with a workspace).
  */
 #include <math.h>
 #include <stddef.h>
+#include <stdlib.h>
 
 long swf_bie_workspace(int n_links, int nodes, int upsample);
 int swf_bie(double b, double l, int n_links, const double *theta, int nodes, int upsample, double *work,
@@ -275,4 +277,46 @@ int swf_direct_mass(double b, double l, int n_links, const double *theta, double
             }
     }
     return 0;
+}
+
+/* The direct model with its workspace: what the motion kernel's mass callback (swk_mass_fn) is given as its
+ * context by swf_direct_model_mass. `status` keeps the last swf_direct_mass status (3: contact). */
+typedef struct {
+    double b, l, tol, h;
+    int n_links, status;
+    double *work;
+} swf_direct_model;
+
+/* A direct model of n_links links (allocates its workspace); NULL when out of memory or n_links out of range */
+swf_direct_model *swf_direct_model_new(double b, double l, int n_links, double tol, double h)
+{
+    if (n_links < 1 || n_links > SWF_MAX_LINKS)
+        return NULL;
+    swf_direct_model *model = malloc(sizeof *model);
+    double *work = malloc(sizeof(double) * swf_added_mass_workspace(n_links));
+    if (!model || !work) {
+        free(model);
+        free(work);
+        return NULL;
+    }
+    *model = (swf_direct_model){b, l, tol, h, n_links, 0, work};
+    return model;
+}
+
+void swf_direct_model_free(swf_direct_model *model)
+{
+    if (model)
+        free(model->work);
+    free(model);
+}
+
+int swf_direct_model_status(const swf_direct_model *model) { return model->status; }
+
+/* swk_mass_fn over swf_direct_mass: 0, or 1 (the status kept in the model) */
+int swf_direct_model_mass(void *context, const double *theta, double *body, double *fluid, double *d_matrix)
+{
+    swf_direct_model *model = context;
+    model->status = swf_direct_mass(model->b, model->l, model->n_links, theta, model->tol, model->h, model->work,
+                                    body, fluid, d_matrix);
+    return model->status != 0;
 }

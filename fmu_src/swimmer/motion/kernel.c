@@ -4,7 +4,8 @@
  * in rho pi a^2):
  * - the Chebyshev surrogate of M(Theta) and of its shape derivatives (coefficients fitted in Python,
  *   swimmer.fluid.surrogate), evaluated by the three-term recurrence; outside the surrogate's box of
- *   shapes, or without one, M comes from a callback (the direct fluid solves stay in Python);
+ *   shapes, or without one, M comes from a callback (the Python model's direct solves, or the C fluid's,
+ *   ../fluid/mass_matrix.c);
  * - the right-hand side of y = (u, v, Omega, theta_1..n, dtheta_1..n, x, y, beta [, W]) with hinge
  *   torques: none, constant, the HingeFeedback law (swimmer.model.control), or a callback;
  * - DOP853 as scipy.integrate.DOP853 defines it (its error estimate, step-size control and initial
@@ -54,8 +55,9 @@ enum {
 
 enum { TORQUE_NONE = 0, TORQUE_CONSTANT = 1, TORQUE_FEEDBACK = 2, TORQUE_CALLBACK = 3 };
 
-/* M's body and fluid parts and dM/dtheta (all dim x dim, row-major; d_matrix n of them) at theta */
-typedef int (*swk_mass_fn)(const double *theta, double *body, double *fluid, double *d_matrix);
+/* M's body and fluid parts and dM/dtheta (all dim x dim, row-major; d_matrix n of them) at theta; `context` is
+ * what swk_model_set_mass_callback was given with it (the C fluid's model; the Python callback ignores it) */
+typedef int (*swk_mass_fn)(void *context, const double *theta, double *body, double *fluid, double *d_matrix);
 /* tau (n values) at time t and the absolute state y */
 typedef int (*swk_torque_fn)(double t, const double *y, double *tau);
 
@@ -69,6 +71,7 @@ typedef struct {
     double *parts_series;    /* (degree+1)^n blocks of 2 packed matrices: body, fluid */
     double *work_a, *work_b; /* contraction buffers */
     swk_mass_fn mass;
+    void *mass_context;
     int torque_mode;
     double tau[MAX_HINGES];
     double gains[5];         /* Kp, Kd, Kbeta, KOmega, beta_ref */
@@ -155,7 +158,11 @@ int swk_model_set_series(swk_model *mo, int degree, double half_width, double fr
     return 0;
 }
 
-void swk_model_set_mass_callback(swk_model *mo, swk_mass_fn mass) { mo->mass = mass; }
+void swk_model_set_mass_callback(swk_model *mo, swk_mass_fn mass, void *context)
+{
+    mo->mass = mass;
+    mo->mass_context = context;
+}
 
 void swk_model_set_torque_none(swk_model *mo) { mo->torque_mode = TORQUE_NONE; }
 
@@ -241,7 +248,7 @@ static int mass_and_derivatives(swk_model *mo, const double *theta, double *M, d
     }
     if (!mo->mass) return SWK_OUTSIDE;
     double body[MAX_DIM * MAX_DIM], fluid[MAX_DIM * MAX_DIM];
-    if (mo->mass(theta, body, fluid, dM)) return SWK_CALLBACK;
+    if (mo->mass(mo->mass_context, theta, body, fluid, dM)) return SWK_CALLBACK;
     for (int i = 0; i < dd; i++) M[i] = body[i] + fluid[i];
     return SWK_OK;
 }
@@ -259,7 +266,7 @@ static int mass_parts(swk_model *mo, const double *theta, double *body, double *
     }
     if (!mo->mass) return SWK_OUTSIDE;
     double dM[MAX_HINGES * MAX_DIM * MAX_DIM];
-    return mo->mass(theta, body, fluid, dM) ? SWK_CALLBACK : SWK_OK;
+    return mo->mass(mo->mass_context, theta, body, fluid, dM) ? SWK_CALLBACK : SWK_OK;
 }
 
 /* -- the right-hand side -------------------------------------------------------------------------- */

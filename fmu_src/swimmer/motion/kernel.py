@@ -31,14 +31,14 @@ OK, MORE, CHECK, CALLBACK, NOT_SPD, TORQUE, TOO_SMALL, OUTSIDE, BAD_STATE, BAD_T
 STATE_MAGIC, STATE_FORMAT = 0x4B575753, 1  #: ``kernel.c``'s serialised state: its first two numbers
 
 _double_p = ctypes.POINTER(ctypes.c_double)
-_MASS_FN = ctypes.CFUNCTYPE(ctypes.c_int, _double_p, _double_p, _double_p, _double_p)
+_MASS_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, _double_p, _double_p, _double_p, _double_p)
 _TORQUE_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _double_p, _double_p)
 _P, _I, _D, _L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_int64
 _SIGNATURES = {
     "swk_model_new": (_P, [_I, _P, _I]),
     "swk_model_free": (None, [_P]),
     "swk_model_set_series": (_I, [_P, _I, _D, _D, _P, _P]),
-    "swk_model_set_mass_callback": (None, [_P, _MASS_FN]),
+    "swk_model_set_mass_callback": (None, [_P, _MASS_FN, _P]),
     "swk_model_set_torque_none": (None, [_P]),
     "swk_model_set_torque_constant": (None, [_P, _P]),
     "swk_model_set_torque_feedback": (None, [_P, _P, _P]),
@@ -106,7 +106,7 @@ class KernelModel:
         self.hook: Callable[[], None] | None = None
         self._set_series(lib)
         self._mass = _MASS_FN(self._mass_callback)  # (kept: the kernel holds only its address)
-        lib.swk_model_set_mass_callback(self._ptr, self._mass)
+        lib.swk_model_set_mass_callback(self._ptr, self._mass, None)
         self._torque_fn = None
         self.torque = None
 
@@ -148,7 +148,7 @@ class KernelModel:
 
     # -- callbacks (run inside the kernel: they must not raise) --------------------------------------
 
-    def _mass_callback(self, theta_p, body_p, fluid_p, d_matrix_p) -> int:
+    def _mass_callback(self, _context, theta_p, body_p, fluid_p, d_matrix_p) -> int:
         try:
             if self.hook is not None:
                 self.hook()
