@@ -20,7 +20,7 @@ from swimmer.fluid.surrogate import (
 )
 from swimmer.model.chain import Chain
 from swimmer.model.defaults import ADDED_MASS_TOL
-from swimmer.model.geometry import ContactError, body_length, min_clearance
+from swimmer.model.geometry import ContactError, body_length, contact_angle, min_clearance
 from swimmer.motion import kernel_build
 from swimmer.motion.equations import Swimmer
 from swimmer.motion.integrator import simulate
@@ -347,3 +347,13 @@ def test_the_kernel_steps_on_the_c_direct_model_as_on_the_python_one():
         library().swk_model_set_mass_callback(ours.kernel._ptr, ours.kernel._mass, None)
         LIB.swf_direct_model_free(model)
     assert np.max(np.abs(run.y - reference.y) / np.max(np.abs(reference.y), axis=0)) <= 1e-9
+
+
+LIB.swf_contact_angle.restype = ctypes.c_double
+LIB.swf_contact_angle.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_double]
+
+
+@pytest.mark.parametrize("b, l", [(0.1, 1.1), (2.0, 2.1), (2.0, 1.1), (1.0, 1.5), (0.01, 1.01), (0.1, 3.0)])
+def test_the_c_contact_angle_is_contact_angle_s_exactly(b, l):
+    """The same bisection on the sign of the same clearance: the same bits (pi where the links never touch)."""
+    assert LIB.swf_contact_angle(b, l, 1e-13) == contact_angle(b, l)

@@ -1,5 +1,6 @@
-/* Contact between the links, in C: the twin of swimmer.model.geometry's clearance and of the surrogate's
- * contact-free box (swimmer.fluid.surrogate.contact_free_half_width), for the FMUs that carry no Python.
+/* Contact between the links, in C: the twin of swimmer.model.geometry's clearance and contact angle, and of
+ * the surrogate's contact-free box (swimmer.fluid.surrogate.contact_free_half_width), for the FMUs that carry
+ * no Python.
  *
  * Two congruent ellipses overlap exactly when the boundary of one enters the other, so the signed clearance
  * of links i and j is the minimum over t of f_j(x_i(t)), f_j = (x'/a)^2 + (y'/b)^2 - 1 in link j's frame: a
@@ -127,4 +128,22 @@ double swf_contact_free_half_width(double b, double l, int n_hinges, double xtol
             return lo;
         s = 0.5 * (lo + hi);
     }
+}
+
+/* geometry.contact_angle: the hinge angle (rad, in (0, pi]) at which two neighbouring links first touch, by
+ * bisection on their clearance to xtol; pi when they never touch */
+double swf_contact_angle(double b, double l, double xtol)
+{
+    double angle = SWF_PI;
+    if (swf_min_clearance(b, l, 2, &angle, NULL, NULL) > 0.0)
+        return SWF_PI;
+    double lo = 0.0, hi = SWF_PI;
+    while (hi - lo > xtol) {
+        double mid = 0.5 * (lo + hi);
+        if (swf_min_clearance(b, l, 2, &mid, NULL, NULL) > 0.0)
+            lo = mid;
+        else
+            hi = mid;
+    }
+    return lo;
 }
