@@ -355,5 +355,5 @@ LIB.swf_contact_angle.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_dou
 
 @pytest.mark.parametrize("b, l", [(0.1, 1.1), (2.0, 2.1), (2.0, 1.1), (1.0, 1.5), (0.01, 1.01), (0.1, 3.0)])
 def test_the_c_contact_angle_is_contact_angle_s_exactly(b, l):
-    """The same bisection on the sign of the same clearance: the same bits (pi where the links never touch)."""
+    """The same bisection on the sign of the same clearance: the same bits."""
     assert LIB.swf_contact_angle(b, l, 1e-13) == contact_angle(b, l)
