@@ -8,7 +8,6 @@ FMUs share the interpreter's modules, and this test process has the core importe
 import json
 import math
 import os
-import posixpath
 import re
 import shutil
 import subprocess
@@ -128,8 +127,8 @@ def test_fmu_bundles_its_code_and_documentation(fmus, n_links):
             "resources/swimmer/fluid/bie.py", f"binaries/linux64/{name}.so",
             "binaries/linux64/swimmer_fmu_bridge.so", "documentation/reference_result.csv",
             "documentation/reference_energy.png", "documentation/LICENSE.txt"} <= files
-    kernel_sources = {posixpath.normpath(posixpath.join("resources/swimmer/motion", Path(f).as_posix()))
-                      for f in (kernel_build.SOURCE, *kernel_build.FLUID)}  # (compiled when the FMU is staged)
+    kernel_sources = {f"resources/swimmer/motion/{kernel_build.SOURCE}"}  # (compiled when the FMU is staged)
+    kernel_sources |= {f"resources/swimmer/fluid/{name}" for name in kernel_build.FLUID}  # (carried, not built)
     assert not any("__pycache__" in f or f.endswith(".c") for f in files - kernel_sources)
     kernel = [f for f in files if f.startswith("resources/swimmer/motion/_kernel_")]
     assert len(kernel) == 1 and "resources/swimmer/motion/kernel_tables.h" in files  # (its sources name it)

@@ -232,7 +232,7 @@ def _python_env(resources: Path) -> dict:
 def _stage(root: Path, name: str, script: str, page: str, core: Path) -> str:
     """Lay out the files of the FMU ``name`` under ``root``: the packages, its slave module ``script``,
     the binaries, the model description and the documentation ``page``; return the GUID."""
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".kernel-*", *bundle.NOT_BUNDLED)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".kernel-*", "_fluid_*", ".fluid-*", *bundle.NOT_BUNDLED)
     resources = root / "resources"
     shutil.copytree(core, resources / "swimmer", ignore=ignore)
     kernel_build.build(resources / "swimmer" / "motion")  # (a copy of the core may have changed kernel.c)

@@ -3,12 +3,14 @@
 ``python -m swimmer.motion.kernel_build`` (``build.sh`` runs it) writes ``kernel_tables.h`` from the
 coefficients of ``scipy.integrate.DOP853`` (``scipy.integrate._ivp.dop853_coefficients`` and the
 step-size constants of ``scipy.integrate._ivp.rk``, as hexadecimal floats: exact) and compiles
-``kernel.c``, with the C twins of the fluid (``FLUID``: ``swimmer/fluid/bie.c``, ``mass_matrix.c``,
-``surrogate.c``, ``geometry.c``, for the FMUs that carry no Python), with the system's C compiler
-(``$CC``, default ``cc``) into ``_kernel_<digest>.so`` beside it. ``<digest>`` names the sources and
-the flags, so a library never outlives the code it was built from. ``library_path`` finds the library,
-building it first where it is missing: in a modified copy
-of the package (the planted-fault tests make those), or after ``kernel.c`` changed.
+``kernel.c`` with the system's C compiler (``$CC``, default ``cc``) into ``_kernel_<digest>.so`` beside it,
+and the C twins of the fluid (``FLUID``, in ``swimmer/fluid``: for the FMUs that carry no Python, and
+for the kernel to step on their solves) into ``_fluid_<digest>.so`` beside them: a library of their own,
+so that an FMU's staged kernel, which the Python FMUs build, compiles ``kernel.c`` alone. ``<digest>``
+names the sources and the flags, so a library never outlives the code it was built from.
+``library_path`` and ``fluid_library_path`` find the libraries, building them first where they are
+missing: in a modified copy of the package (the planted-fault tests make those), or after a source
+changed.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ from ..tools.output_paths import AtomicFile
 HERE = Path(__file__).resolve().parent
 SOURCE = "kernel.c"
 TABLES = "kernel_tables.h"
-#: the fluid's C sources, from the kernel's folder
-FLUID = tuple(Path("..", "fluid", f) for f in ("bie.c", "mass_matrix.c", "surrogate.c", "geometry.c"))
+FLUID_FOLDER = HERE.parent / "fluid"
+FLUID = ("bie.c", "mass_matrix.c", "surrogate.c", "geometry.c")  #: the fluid's C sources, in ``FLUID_FOLDER``
 #: -O3: the series' loops vectorised (1.2 times faster than -O2 for three links, the same bits: no
 #: reassociation); -ffp-contract=off: no fused multiply-adds, so every compiler and platform rounds as
 #: the source says
@@ -81,11 +83,19 @@ def suffix() -> str:
 
 
 def digest(folder: Path = HERE) -> str:
-    """16 hex digits of SHA-256 over ``kernel.c``, ``kernel_tables.h`` and the ``FLUID`` sources from
-    ``folder``, and ``FLAGS``."""
+    """16 hex digits of SHA-256 over ``kernel.c`` and ``kernel_tables.h`` in ``folder``, and ``FLAGS``."""
+    return _digest(folder, (SOURCE, TABLES))
+
+
+def fluid_digest(folder: Path = FLUID_FOLDER) -> str:
+    """16 hex digits of SHA-256 over the ``FLUID`` sources in ``folder``, and ``FLAGS``."""
+    return _digest(folder, FLUID)
+
+
+def _digest(folder: Path, names) -> str:
     sha = hashlib.sha256(" ".join(FLAGS).encode() + b"\0")
-    for name in (SOURCE, TABLES, *FLUID):
-        sha.update(Path(name).as_posix().encode() + b"\0" + (folder / name).read_bytes() + b"\0")
+    for name in names:
+        sha.update(name.encode() + b"\0" + (Path(folder) / name).read_bytes() + b"\0")
     return sha.hexdigest()[:16]
 
 
@@ -107,25 +117,35 @@ def build(folder: Path = HERE) -> Path:
     folder = Path(folder)
     if not (folder / TABLES).is_file():
         write_tables(folder)
-    target = folder / f"_kernel_{digest(folder)}{suffix()}"
+    return _compile(folder, "_kernel_", digest(folder), (SOURCE,), "the motion kernel")
+
+
+def build_fluid(folder: Path = FLUID_FOLDER) -> Path:
+    """Compile the ``FLUID`` sources in ``folder`` into ``folder/_fluid_<digest><suffix>`` (as ``build``)."""
+    folder = Path(folder)
+    return _compile(folder, "_fluid_", fluid_digest(folder), FLUID, "the C fluid")
+
+
+def _compile(folder: Path, prefix: str, tag: str, sources, what: str) -> Path:
+    target = folder / f"{prefix}{tag}{suffix()}"
     if target.is_file():
         return target
     compiler = shlex.split(os.environ.get("CC") or "cc")
-    handle, scratch = tempfile.mkstemp(prefix=".kernel-", suffix=suffix(), dir=folder)
+    handle, scratch = tempfile.mkstemp(prefix=f".{prefix.strip('_')}-", suffix=suffix(), dir=folder)
     os.close(handle)
-    command = [*compiler, *FLAGS, "-o", scratch, str(folder / SOURCE), *(str(folder / f) for f in FLUID), "-lm"]
+    command = [*compiler, *FLAGS, "-o", scratch, *(str(folder / name) for name in sources), "-lm"]
     try:
         result = subprocess.run(command, capture_output=True, text=True)
     except FileNotFoundError:
         os.unlink(scratch)
-        raise RuntimeError(f"the motion kernel ({folder / SOURCE}) is not built, and there is no C compiler to "
+        raise RuntimeError(f"{what} ({folder / sources[0]}) is not built, and there is no C compiler to "
                            f"build it: {compiler[0]!r} not found (install gcc or clang, or set CC; build.sh builds "
                            "it)") from None
     if result.returncode != 0:
         os.unlink(scratch)
-        raise RuntimeError(f"the motion kernel did not compile ({shlex.join(command)}):\n{result.stderr}")
+        raise RuntimeError(f"{what} did not compile ({shlex.join(command)}):\n{result.stderr}")
     os.replace(scratch, target)
-    for old in folder.glob(f"_kernel_*{suffix()}"):
+    for old in folder.glob(f"{prefix}*{suffix()}"):
         if old != target:
             old.unlink(missing_ok=True)
     return target
@@ -141,10 +161,16 @@ def library_path(folder: Path = HERE) -> Path:
     return build(folder)
 
 
+def fluid_library_path(folder: Path = FLUID_FOLDER) -> Path:
+    """The C fluid's library of the sources in ``folder``, built first if it is missing."""
+    return build_fluid(folder)
+
+
 def main() -> int:
-    """Write the tables and build the library in this package (``build.sh``)."""
+    """Write the tables and build the two libraries in this package (``build.sh``)."""
     write_tables()
-    print(f"kernel_build: {build().relative_to(HERE.parent.parent)}")
+    for library in (build(), build_fluid()):
+        print(f"kernel_build: {library.relative_to(HERE.parent.parent)}")
     return 0
 
 
