@@ -27,7 +27,7 @@ from swimmer.motion.integrator import simulate
 from swimmer.motion.kernel import _MASS_FN, _packed_series, library
 from swimmer.tools import chebyshev
 
-LIB = ctypes.CDLL(str(kernel_build.fluid_library_path()))
+LIB = ctypes.CDLL(str(kernel_build.build_fluid()))
 LIB.swf_bie_workspace.restype = ctypes.c_long
 LIB.swf_bie_workspace.argtypes = [ctypes.c_int] * 3
 LIB.swf_bie.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_int,

@@ -15,15 +15,8 @@
 #include <math.h>
 #include <stddef.h>
 
-/* pow and log bound to their old symbol versions, as kernel.c binds pow (glibc 2.29 gave both new ones; for
- * the finite positive arguments here they are the same functions), so that the library loads on glibc 2.17 */
-#if defined(__gnu_linux__) && defined(__x86_64__)
-__asm__(".symver pow,pow@GLIBC_2.2.5");
-__asm__(".symver log,log@GLIBC_2.2.5");
-#endif
+#include "fluid.h"
 
-#define SWF_A 1.0
-#define SWF_PI 3.14159265358979323846
 #define SWF_RHO (1.0 / SWF_PI)
 
 /* doubles of workspace that swf_bie needs for n_links links, `nodes` nodes per link, `upsample` */
@@ -45,7 +38,7 @@ static void boundary_nodes(double b, double l, int n_links, const double *theta,
 {
     double phi = 0.0, cx = 0.0, cy = 0.0;
     for (int j = 0; j < n_links; j++) {
-        if (j > 0) {  /* r_j = r_{j-1} + l e(phi_{j-1}) + l e(phi_j) */
+        if (j > 0) {  /* r_j = r_{j-1} + (l e(phi_{j-1}) + l e(phi_j)): swf_chain sums in another order */
             double previous = phi;
             phi += theta[j - 1];
             cx += l * cos(previous) + l * cos(phi);

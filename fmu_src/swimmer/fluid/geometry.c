@@ -10,9 +10,8 @@
 #include <math.h>
 #include <stddef.h>
 
-#define SWF_PI 3.14159265358979323846
-#define SWF_A 1.0
-#define SWF_MAX_LINKS 12
+#include "fluid.h"
+
 #define TRIG_SAMPLES 48   /* geometry._SAMPLES */
 
 /* geometry._trig_min: the minimum over t of c0 + c1 cos t + s1 sin t + c2 cos 2t + s2 sin 2t */
@@ -60,18 +59,26 @@ static double pair_clearance(double b, const double *ci, double ai, const double
     return trig_min(coef);
 }
 
+/* geometry.link_angles and centres: the axis angle phi_j of every link (phi_0 = 0, phi_j = phi_{j-1} + theta_j)
+ * and its centre r_j in link 0's frame (r_0 = 0, r_j = r_{j-1} + l e(phi_{j-1}) + l e(phi_j), summed left to right:
+ * numpy's cumsum of l (e(phi_{j-1}) + e(phi_j)) can differ in the last bit) */
+void swf_chain(int n_links, const double *theta, double l, double *phi, double (*centres)[2])
+{
+    phi[0] = centres[0][0] = centres[0][1] = 0.0;
+    for (int j = 1; j < n_links; j++) {
+        phi[j] = phi[j - 1] + theta[j - 1];
+        centres[j][0] = centres[j - 1][0] + l * cos(phi[j - 1]) + l * cos(phi[j]);
+        centres[j][1] = centres[j - 1][1] + l * sin(phi[j - 1]) + l * sin(phi[j]);
+    }
+}
+
 /* geometry.min_clearance: the smallest pair_clearance of the chain (n_links links, shape theta); +inf for one
  * link. *pair_i, *pair_j (when not NULL) name the pair. */
 double swf_min_clearance(double b, double l, int n_links, const double *theta, int *pair_i, int *pair_j)
 {
     double phi[SWF_MAX_LINKS], r[SWF_MAX_LINKS][2], best = INFINITY;
     int bi = 0, bj = 0;
-    phi[0] = r[0][0] = r[0][1] = 0.0;
-    for (int j = 1; j < n_links; j++) {
-        phi[j] = phi[j - 1] + theta[j - 1];
-        r[j][0] = r[j - 1][0] + l * cos(phi[j - 1]) + l * cos(phi[j]);
-        r[j][1] = r[j - 1][1] + l * sin(phi[j - 1]) + l * sin(phi[j]);
-    }
+    swf_chain(n_links, theta, l, phi, r);
     for (int i = 0; i < n_links; i++)
         for (int j = i + 1; j < n_links; j++) {
             double value = pair_clearance(b, r[i], phi[i], r[j], phi[j]);
@@ -88,46 +95,44 @@ double swf_min_clearance(double b, double l, int n_links, const double *theta, i
     return best;
 }
 
-/* surrogate.contact_free_half_width: the largest s (rad) such that no shape on the boundary of [-s, s]^n (9
- * points per edge, the corners among them) has touching links; pi when even pi is free; by bisection to xtol. */
-double swf_contact_free_half_width(double b, double l, int n_hinges, double xtol)
+/* Whether no shape on the boundary of [-s, s]^n_hinges (9 points per edge, numpy.linspace(-1, 1, 9), the
+ * corners among them) has touching links */
+static int box_is_free(double b, double l, int n_hinges, double s)
 {
-    if (n_hinges == 0)
-        return SWF_PI;
     long points = 1;
     for (int i = 0; i < n_hinges; i++)
         points *= 9;
-    double lo = 0.0, hi = SWF_PI, s = SWF_PI;
-    for (int first = 1;; first = 0) {
-        int free = 1;
-        for (long index = 0; index < points && free; index++) {
-            double theta[SWF_MAX_LINKS];
-            int edge = 0;
-            long rest = index;
-            for (int i = n_hinges - 1; i >= 0; i--) {
-                int k = (int)(rest % 9);
-                rest /= 9;
-                theta[i] = -1.0 + 0.25 * k;  /* numpy.linspace(-1, 1, 9) */
-                edge |= k == 0 || k == 8;
-            }
-            if (!edge)
-                continue;
-            for (int i = 0; i < n_hinges; i++)
-                theta[i] *= s;
-            free = swf_min_clearance(b, l, n_hinges + 1, theta, NULL, NULL) > 0.0;
+    for (long index = 0; index < points; index++) {
+        double theta[SWF_MAX_LINKS];
+        int edge = 0;
+        long rest = index;
+        for (int i = n_hinges - 1; i >= 0; i--) {
+            int k = (int)(rest % 9);
+            rest /= 9;
+            theta[i] = s * (-1.0 + 0.25 * k);
+            edge |= k == 0 || k == 8;
         }
-        if (first) {
-            if (free)
-                return SWF_PI;
-        } else if (free) {
-            lo = s;
-        } else {
-            hi = s;
-        }
-        if (hi - lo <= xtol)
-            return lo;
-        s = 0.5 * (lo + hi);
+        if (edge && !(swf_min_clearance(b, l, n_hinges + 1, theta, NULL, NULL) > 0.0))
+            return 0;
     }
+    return 1;
+}
+
+/* surrogate.contact_free_half_width: the largest s (rad) such that box_is_free; pi when even pi is; by
+ * bisection to xtol */
+double swf_contact_free_half_width(double b, double l, int n_hinges, double xtol)
+{
+    if (n_hinges == 0 || box_is_free(b, l, n_hinges, SWF_PI))
+        return SWF_PI;
+    double lo = 0.0, hi = SWF_PI;
+    while (hi - lo > xtol) {
+        double mid = 0.5 * (lo + hi);
+        if (box_is_free(b, l, n_hinges, mid))
+            lo = mid;
+        else
+            hi = mid;
+    }
+    return lo;
 }
 
 /* geometry.contact_angle: the hinge angle (rad, in (0, pi]) at which two neighbouring links first touch, by

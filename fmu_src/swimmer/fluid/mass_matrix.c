@@ -12,12 +12,8 @@
 #include <stddef.h>
 #include <stdlib.h>
 
-long swf_bie_workspace(int n_links, int nodes, int upsample);
-int swf_bie(double b, double l, int n_links, const double *theta, int nodes, int upsample, double *work,
-            double *out);
+#include "fluid.h"
 
-#define SWF_MAX_LINKS 12                  /* swimmer.model.defaults.MAX_LINKS */
-#define SWF_MAX_MODES (3 * SWF_MAX_LINKS)
 #define SWF_UPSAMPLE 4                    /* bie.added_mass_bie's default */
 
 /* added_mass.NODE_LADDER: the node counts tried, coarse to fine */
@@ -99,35 +95,34 @@ int swf_choose_nodes(double b, double l, int n_links, const double *theta, doubl
     return 1;
 }
 
+/* geometry.centre_jacobian: d r_j / d theta_m = sum_{i=m..j} w_i e'(phi_i), w_j = l, else 2 l (m <= j) */
+static void centre_derivative(const double *phi, double l, int j, int m, double *dx, double *dy)
+{
+    *dx = *dy = 0.0;
+    for (int i = m; i <= j; i++) {
+        double weight = i == j ? l : 2.0 * l;
+        *dx += weight * -sin(phi[i]);
+        *dy += weight * cos(phi[i]);
+    }
+}
+
 /* mass_matrix.velocity_map: R(Theta) (3N x (n+3)), xi = R zeta, from geometry.centres and centre_jacobian */
 static void velocity_map(int n_links, const double *theta, double l, double *R)
 {
     int n = n_links - 1, cols = n + 3;
-    double phi[SWF_MAX_LINKS], rx[SWF_MAX_LINKS], ry[SWF_MAX_LINKS];
-    phi[0] = rx[0] = ry[0] = 0.0;
-    for (int j = 1; j < n_links; j++) {
-        phi[j] = phi[j - 1] + theta[j - 1];
-        rx[j] = rx[j - 1] + l * cos(phi[j - 1]) + l * cos(phi[j]);
-        ry[j] = ry[j - 1] + l * sin(phi[j - 1]) + l * sin(phi[j]);
-    }
+    double phi[SWF_MAX_LINKS], r[SWF_MAX_LINKS][2];
+    swf_chain(n_links, theta, l, phi, r);
     for (int i = 0; i < 3 * n_links * cols; i++)
         R[i] = 0.0;
     for (int j = 0; j < n_links; j++) {
         double *u = R + (3 * j) * cols, *v = u + cols, *w = v + cols;
         u[0] = 1.0;
         v[1] = 1.0;
-        u[2] = -ry[j];
-        v[2] = rx[j];
+        u[2] = -r[j][1];
+        v[2] = r[j][0];
         w[2] = 1.0;
-        for (int k = 1; k <= j; k++) {  /* d r_j / d theta_k = sum_{i=k..j} w_i e'(phi_i), w_j = l, else 2 l */
-            double dx = 0.0, dy = 0.0;
-            for (int i = k; i <= j; i++) {
-                double weight = i == j ? l : 2.0 * l;
-                dx += weight * -sin(phi[i]);
-                dy += weight * cos(phi[i]);
-            }
-            u[2 + k] = dx;
-            v[2 + k] = dy;
+        for (int k = 1; k <= j; k++) {
+            centre_derivative(phi, l, j, k, u + 2 + k, v + 2 + k);
             w[2 + k] = 1.0;
         }
     }
@@ -161,29 +156,20 @@ void swf_generalised_parts(double b, double l, int n_links, const double *theta,
         }
 }
 
-double swf_min_clearance(double b, double l, int n_links, const double *theta, int *pair_i, int *pair_j);
-
 /* mass_matrix.velocity_map_derivatives: dR/dtheta_m (n of them, each 3N x (n+3)), from geometry.centre_jacobian
  * and centre_hessian */
 static void velocity_map_derivatives(int n_links, const double *theta, double l, double *dR)
 {
     int n = n_links - 1, cols = n + 3;
     long block = 3L * n_links * cols;
-    double phi[SWF_MAX_LINKS];
-    phi[0] = 0.0;
-    for (int j = 1; j < n_links; j++)
-        phi[j] = phi[j - 1] + theta[j - 1];
+    double phi[SWF_MAX_LINKS], r[SWF_MAX_LINKS][2];
+    swf_chain(n_links, theta, l, phi, r);
     for (long i = 0; i < n * block; i++)
         dR[i] = 0.0;
     for (int j = 1; j < n_links; j++)
         for (int m = 1; m <= j; m++) {
-            double *d = dR + (m - 1) * block;
-            double jx = 0.0, jy = 0.0;  /* d r_j / d theta_m */
-            for (int i = m; i <= j; i++) {
-                double weight = i == j ? l : 2.0 * l;
-                jx += weight * -sin(phi[i]);
-                jy += weight * cos(phi[i]);
-            }
+            double *d = dR + (m - 1) * block, jx, jy;
+            centre_derivative(phi, l, j, m, &jx, &jy);
             d[(3 * j) * cols + 2] = -jy;
             d[(3 * j + 1) * cols + 2] = jx;
             for (int k = 1; k <= j; k++) {  /* d^2 r_j / d theta_k d theta_m = sum_{i >= max(k, m)} w_i (-e(phi_i)) */

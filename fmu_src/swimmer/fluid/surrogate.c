@@ -18,21 +18,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* pow and log bound to their old symbol versions, as in bie.c (the library loads on glibc 2.17 and newer) */
-#if defined(__gnu_linux__) && defined(__x86_64__)
-__asm__(".symver pow,pow@GLIBC_2.2.5");
-__asm__(".symver log,log@GLIBC_2.2.5");
-#endif
+#include "fluid.h"
 
-long swf_added_mass_workspace(int n_links);
-int swf_added_mass(double b, double l, int n_links, const double *theta, int nodes, double *work, double *out);
-int swf_choose_nodes(double b, double l, int n_links, const double *theta, double tol, double *work, int *nodes,
-                     double *estimate);
-void swf_generalised_parts(double b, double l, int n_links, const double *theta, const double *added, double *body,
-                           double *fluid);
-
-#define SWF_PI 3.14159265358979323846
-#define SWF_MAX_LINKS 12
 #define FIRST_DEGREES_0 8     /* surrogate.FIRST_DEGREES */
 #define FIRST_DEGREES_1 16
 #define MAX_DEGREE 160        /* surrogate.MAX_DEGREE */

@@ -8,7 +8,7 @@ and the C twins of the fluid (``FLUID``, in ``swimmer/fluid``: for the FMUs that
 for the kernel to step on their solves) into ``_fluid_<digest>.so`` beside them: a library of their own,
 so that an FMU's staged kernel, which the Python FMUs build, compiles ``kernel.c`` alone. ``<digest>``
 names the sources and the flags, so a library never outlives the code it was built from.
-``library_path`` and ``fluid_library_path`` find the libraries, building them first where they are
+``library_path`` and ``build_fluid`` give the libraries' paths, building them first where they are
 missing: in a modified copy of the package (the planted-fault tests make those), or after a source
 changed.
 """
@@ -30,6 +30,7 @@ SOURCE = "kernel.c"
 TABLES = "kernel_tables.h"
 FLUID_FOLDER = HERE.parent / "fluid"
 FLUID = ("bie.c", "mass_matrix.c", "surrogate.c", "geometry.c")  #: the fluid's C sources, in ``FLUID_FOLDER``
+FLUID_HEADER = "fluid.h"  #: what they declare of each other
 #: -O3: the series' loops vectorised (1.2 times faster than -O2 for three links, the same bits: no
 #: reassociation); -ffp-contract=off: no fused multiply-adds, so every compiler and platform rounds as
 #: the source says
@@ -88,8 +89,8 @@ def digest(folder: Path = HERE) -> str:
 
 
 def fluid_digest(folder: Path = FLUID_FOLDER) -> str:
-    """16 hex digits of SHA-256 over the ``FLUID`` sources in ``folder``, and ``FLAGS``."""
-    return _digest(folder, FLUID)
+    """16 hex digits of SHA-256 over the ``FLUID`` sources and ``FLUID_HEADER`` in ``folder``, and ``FLAGS``."""
+    return _digest(folder, (*FLUID, FLUID_HEADER))
 
 
 def _digest(folder: Path, names) -> str:
@@ -121,7 +122,8 @@ def build(folder: Path = HERE) -> Path:
 
 
 def build_fluid(folder: Path = FLUID_FOLDER) -> Path:
-    """Compile the ``FLUID`` sources in ``folder`` into ``folder/_fluid_<digest><suffix>`` (as ``build``)."""
+    """Compile the ``FLUID`` sources in ``folder`` into ``folder/_fluid_<digest><suffix>`` (if it is not there
+    yet, as ``build``); returns the library's path."""
     folder = Path(folder)
     return _compile(folder, "_fluid_", fluid_digest(folder), FLUID, "the C fluid")
 
@@ -159,11 +161,6 @@ def library_path(folder: Path = HERE) -> Path:
         if target.is_file():
             return target
     return build(folder)
-
-
-def fluid_library_path(folder: Path = FLUID_FOLDER) -> Path:
-    """The C fluid's library of the sources in ``folder``, built first if it is missing."""
-    return build_fluid(folder)
 
 
 def main() -> int:
